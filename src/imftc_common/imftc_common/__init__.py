@@ -1,0 +1,1 @@
+"""Topic contract, QoS, message packing, scenario schema, lockstep runtime and MCAP I/O shared by every imftc node."""

@@ -1,0 +1,324 @@
+"""The topic contract: topic names, message types, field layouts, QoS and the CDR codec.
+
+This is the ONE place that defines what travels between nodes. Every node, the monolithic
+simulator, the recorder, the replayer and the report use it; none repeats a topic name, a field
+order or a QoS setting.
+
+Why a codec of our own instead of rclpy message objects:
+
+* Nodes publish and subscribe *serialized* (raw) CDR. That skips the Python<->C message
+  conversion on the lockstep's critical path (a JointState with seven names costs ~20 us per
+  conversion) and lets every node validate an incoming payload (size, names, finite values)
+  before anything of it reaches the core.
+* The monolithic simulator writes the very bytes a graph node would publish, so the graph's bag
+  and the simulator's bag can be compared byte for byte.
+* ``rclpy.serialization.serialize_message`` (these wheels) leaves uninitialised padding bytes and
+  up to 8 trailing garbage bytes in its buffer (measured: JointState with empty velocity/effort,
+  76 bytes where the CDR is 68); strict readers (``rosbags``) reject those payloads, and the
+  garbage would make bags non-reproducible. Our encoder writes zero padding and exact lengths.
+
+The layout is XCDR1 little-endian with the 4-byte encapsulation header ``00 01 00 00``; 4-byte
+and 8-byte primitives are aligned relative to the start of the body (after the header), as
+Fast-CDR does. The test-suite checks every encoder byte for byte against the ``rosbags``
+serializer and decodes with rclpy, ``rosbags`` and ``mcap-ros2-support``.
+
+Messages carry values in ``JointState.position`` (velocity and effort empty) with one name per
+value, so a bag is self-describing in any ROS tool.
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+CDR_HEADER = b'\x00\x01\x00\x00'
+NS_PER_S = 1_000_000_000
+
+
+class ContractError(ValueError):
+    """A payload that does not follow the contract (size, names, non-finite value, stamp)."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Topics. `fields` is the exact order of JointState names / Vector3 components.
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    type_name: str          # ROS 2 type as 'pkg/msg/Type'
+    kind: str               # codec: 'joint_state' | 'vector3' | 'wrench_torque_z' | 'clock'
+    fields: tuple = ()
+    doc: str = ''
+
+
+CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'clock', ('t',), 'simulation time of step k')
+MOTOR_STATE = Topic(
+    '/motor/state', 'sensor_msgs/msg/JointState', 'joint_state',
+    ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega', 'theta', 'torque_e',
+     'T_L', 'Rs', 'Rr'),
+    'true plant state at t_k [A, A, Wb, Wb, rad/s, rad, N.m] and the load/resistances acting')
+CURRENT_MEASURED = Topic(
+    '/motor/current_measured', 'geometry_msgs/msg/Vector3Stamped', 'vector3',
+    ('i_alpha', 'i_beta', 'unused'), 'measured stator current at t_k (x = alpha, y = beta) [A]')
+FAULT_TRUTH = Topic(
+    '/fault/truth', 'sensor_msgs/msg/JointState', 'joint_state',
+    ('e_alpha', 'e_beta', 'e_a', 'e_b', 'e_c', 'f_s1', 'f_s2'),
+    'injected sensor error per channel [A] and eq. 1 dynamics fault [A/s] at t_k')
+ESTIMATE = Topic(
+    '/observer/estimate', 'sensor_msgs/msg/JointState', 'joint_state',
+    ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega', 'i_pred_alpha',
+     'i_pred_beta'),
+    'observer posterior at t_k and its a-priori current prediction; frame_id = observer name')
+VOLTAGE = Topic(
+    '/control/voltage', 'geometry_msgs/msg/Vector3Stamped', 'vector3',
+    ('u_alpha', 'u_beta', 'unused'), 'stator voltage held over [t_k, t_k+Ts] [V]')
+FTC = Topic(
+    '/control/ftc', 'sensor_msgs/msg/JointState', 'joint_state',
+    ('residual', 'detected', 'f_hat_alpha', 'f_hat_beta', 'f_next_alpha', 'f_next_beta',
+     'd_next_alpha', 'd_next_beta', 'u_ad_alpha', 'u_ad_beta'),
+    'eq. 39 residual, latched detection, sensor-fault estimate at t_k and predicted for '
+    't_k+1 [A], dynamics-fault estimate for the next period [A/s], eq. 43 voltage [V]')
+REFERENCE = Topic(
+    '/reference', 'sensor_msgs/msg/JointState', 'joint_state',
+    ('omega_ref', 'd_omega_ref', 'dd_omega_ref', 'phi_ref', 'd_phi_ref', 'dd_phi_ref'),
+    'driver speed reference and flux reference with derivatives at t_k')
+LOAD_TORQUE = Topic(
+    '/ev/load_torque', 'geometry_msgs/msg/WrenchStamped', 'wrench_torque_z', ('T_L',),
+    'load torque at the motor shaft for [t_k, t_k+Ts] (torque.z) [N.m]')
+EV_STATE = Topic(
+    '/ev/state', 'sensor_msgs/msg/JointState', 'joint_state',
+    ('V_v', 'V_w', 'omega_w', 'slip', 'F_L', 'F_r', 'F_ad', 'F_ro', 'F_pr', 'F_sf', 'P_v'),
+    'vehicle state at t_k [m/s, m/s, rad/s, -, N x6, W]')
+
+ALL_TOPICS = (CLOCK, MOTOR_STATE, CURRENT_MEASURED, FAULT_TRUTH, ESTIMATE, VOLTAGE, FTC,
+              REFERENCE, LOAD_TORQUE, EV_STATE)
+BY_NAME = {t.name: t for t in ALL_TOPICS}
+
+# Control topics (not recorded as data): the run's start barrier and the observer swap.
+CONTROL_SWAP = '/observer/active'   # std_msgs/String (published by the swap tool, latched)
+OBSERVER_NAMES = ('lo', 'ekf')
+
+
+# ---------------------------------------------------------------------------------------------
+# QoS: reliable + keep-all so that no step is ever dropped (a full history blocks the writer
+# instead of overwriting), volatile because every participant is matched before step 0.
+# ---------------------------------------------------------------------------------------------
+QOS_SETTINGS = dict(reliability='reliable', durability='volatile', history='keep_all', depth=0)
+
+
+def qos_profile():
+    """rclpy QoSProfile of every data topic (imported lazily: the codec has no ROS import)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=0,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos_profile():
+    """QoS of the observer-selection topic: late joiners get the last selection."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def msg_class(type_name: str):
+    """The rclpy message class of 'pkg/msg/Type' (for typed publishers of raw bytes)."""
+    import importlib
+    pkg, _, cls = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), cls)
+
+
+# ---------------------------------------------------------------------------------------------
+# CDR codec
+# ---------------------------------------------------------------------------------------------
+def _pad(n: int, align: int) -> int:
+    return (-n) % align
+
+
+def _cdr_string(s: str, offset: int) -> bytes:
+    """A CDR string starting at body offset `offset` (which must be 4-aligned)."""
+    raw = s.encode('utf-8') + b'\x00'
+    out = struct.pack('<I', len(raw)) + raw
+    return out + b'\x00' * _pad(offset + len(out), 4)
+
+
+def stamp_to_ns(sec: int, nanosec: int) -> int:
+    return sec * NS_PER_S + nanosec
+
+
+class JointStateCodec:
+    """Encoder/decoder for one JointState layout (fixed names, fixed frame_id)."""
+
+    def __init__(self, fields, frame_id: str = ''):
+        self.fields = tuple(fields)
+        self.n = len(self.fields)
+        self.frame_id = frame_id
+        off = 8  # after stamp
+        pre = _cdr_string(frame_id, off)
+        off += len(pre)
+        names = struct.pack('<I', self.n)
+        off += 4
+        for name in self.fields:
+            s = _cdr_string(name, off)
+            names += s
+            off += len(s)
+        count = struct.pack('<I', self.n)
+        off += 4
+        pad = b'\x00' * _pad(off, 8)
+        off += len(pad)
+        self._prefix = pre + names + count + pad  # constant bytes between stamp and values
+        self._values = struct.Struct('<%dd' % self.n)
+        self._tail = b'\x00' * 8  # empty velocity[] and effort[] counts
+        self.size = 4 + 8 + len(self._prefix) + self._values.size + 8
+        self._stamp = struct.Struct('<iI')
+
+    def encode(self, stamp_ns: int, values) -> bytes:
+        sec, nsec = divmod(stamp_ns, NS_PER_S)
+        return (CDR_HEADER + self._stamp.pack(sec, nsec) + self._prefix
+                + self._values.pack(*values) + self._tail)
+
+    def decode(self, data: bytes):
+        """(stamp_ns, values tuple). Raises ContractError on any deviation from the layout."""
+        if len(data) != self.size:
+            raise ContractError(f'expected {self.size} bytes, got {len(data)}')
+        start = 12
+        end = start + len(self._prefix)
+        if data[:4] != CDR_HEADER or data[start:end] != self._prefix:
+            raise ContractError(f'field names/frame_id differ from {self.fields} '
+                                f'(frame_id {self.frame_id!r})')
+        values = self._values.unpack_from(data, end)
+        sec, nsec = self._stamp.unpack_from(data, 4)
+        return stamp_to_ns(sec, nsec), values
+
+
+class JointStateAnyFrame:
+    """Decoder for a JointState whose frame_id varies (the observer estimate names its maker)."""
+
+    def __init__(self, fields, frame_ids):
+        self.codecs = {f: JointStateCodec(fields, f) for f in frame_ids}
+        self.fields = tuple(fields)
+
+    def encoder(self, frame_id: str) -> JointStateCodec:
+        return self.codecs[frame_id]
+
+    def decode(self, data: bytes):
+        """(stamp_ns, values, frame_id)."""
+        if len(data) >= 16:
+            n = struct.unpack_from('<I', data, 12)[0]
+            frame = bytes(data[16:16 + max(n - 1, 0)]).decode('utf-8', 'replace')
+            codec = self.codecs.get(frame)
+            if codec is not None:
+                stamp, values = codec.decode(data)
+                return stamp, values, frame
+            raise ContractError(f'unknown frame_id {frame!r} (expected one of '
+                                f'{sorted(self.codecs)})')
+        raise ContractError(f'payload of {len(data)} bytes is too short')
+
+
+class Vector3StampedCodec:
+    """geometry_msgs/Vector3Stamped with empty frame_id: x, y, z."""
+
+    def __init__(self, fields=('x', 'y', 'z')):
+        self.fields = tuple(fields)
+        pre = _cdr_string('', 8)                     # 8 bytes: len=1, '\0', 3 pad
+        pad = b'\x00' * _pad(8 + len(pre), 8)        # align the doubles to 8
+        self._prefix = pre + pad
+        self._stamp = struct.Struct('<iI')
+        self._values = struct.Struct('<3d')
+        self.size = 4 + 8 + len(self._prefix) + 24
+
+    def encode(self, stamp_ns: int, values) -> bytes:
+        sec, nsec = divmod(stamp_ns, NS_PER_S)
+        x, y = values[0], values[1]
+        z = values[2] if len(values) > 2 else 0.0
+        return CDR_HEADER + self._stamp.pack(sec, nsec) + self._prefix + self._values.pack(x, y, z)
+
+    def decode(self, data: bytes):
+        if len(data) != self.size:
+            raise ContractError(f'expected {self.size} bytes, got {len(data)}')
+        if data[:4] != CDR_HEADER or data[12:12 + len(self._prefix)] != self._prefix:
+            raise ContractError('unexpected header/frame_id')
+        sec, nsec = self._stamp.unpack_from(data, 4)
+        return stamp_to_ns(sec, nsec), self._values.unpack_from(data, 12 + len(self._prefix))
+
+
+class WrenchTorqueZCodec:
+    """geometry_msgs/WrenchStamped carrying only torque.z (force and torque.x/y zero)."""
+
+    def __init__(self, fields=('T_L',)):
+        self.fields = tuple(fields)
+        self._inner = Vector3StampedCodec()
+        self._prefix = self._inner._prefix
+        self._stamp = struct.Struct('<iI')
+        self._values = struct.Struct('<6d')
+        self.size = 4 + 8 + len(self._prefix) + 48
+
+    def encode(self, stamp_ns: int, values) -> bytes:
+        sec, nsec = divmod(stamp_ns, NS_PER_S)
+        return (CDR_HEADER + self._stamp.pack(sec, nsec) + self._prefix
+                + self._values.pack(0.0, 0.0, 0.0, 0.0, 0.0, values[0]))
+
+    def decode(self, data: bytes):
+        if len(data) != self.size:
+            raise ContractError(f'expected {self.size} bytes, got {len(data)}')
+        if data[:4] != CDR_HEADER or data[12:12 + len(self._prefix)] != self._prefix:
+            raise ContractError('unexpected header/frame_id')
+        sec, nsec = self._stamp.unpack_from(data, 4)
+        v = self._values.unpack_from(data, 12 + len(self._prefix))
+        if any(v[:5]):
+            raise ContractError('only torque.z may be non-zero')
+        return stamp_to_ns(sec, nsec), (v[5],)
+
+
+class ClockCodec:
+    """rosgraph_msgs/Clock."""
+
+    fields = ('t',)
+    size = 12
+
+    def __init__(self):
+        self._stamp = struct.Struct('<iI')
+
+    def encode(self, stamp_ns: int, values=()) -> bytes:
+        sec, nsec = divmod(stamp_ns, NS_PER_S)
+        return CDR_HEADER + self._stamp.pack(sec, nsec)
+
+    def decode(self, data: bytes):
+        if len(data) != self.size or data[:4] != CDR_HEADER:
+            raise ContractError(f'expected {self.size} bytes, got {len(data)}')
+        sec, nsec = self._stamp.unpack_from(data, 4)
+        t = stamp_to_ns(sec, nsec)
+        return t, (t / NS_PER_S,)
+
+
+def codec(topic: Topic):
+    """The codec of a topic (observer estimates: a decoder accepting every observer name)."""
+    if topic is ESTIMATE:
+        return JointStateAnyFrame(topic.fields, OBSERVER_NAMES)
+    if topic.kind == 'joint_state':
+        return JointStateCodec(topic.fields)
+    if topic.kind == 'vector3':
+        return Vector3StampedCodec(topic.fields)
+    if topic.kind == 'wrench_torque_z':
+        return WrenchTorqueZCodec(topic.fields)
+    if topic.kind == 'clock':
+        return ClockCodec()
+    raise KeyError(topic.kind)
+
+
+def check_finite(topic: Topic, values) -> None:
+    """Refuse NaN/inf: a non-finite value must never reach a core object."""
+    for name, v in zip(topic.fields, values):
+        if not math.isfinite(v):
+            raise ContractError(f'{topic.name}: field {name} is {v!r}')
+
+
+def decode_checked(topic: Topic, dec, data: bytes):
+    """Decode and validate a payload; returns (stamp_ns, values[, frame_id])."""
+    try:
+        out = dec.decode(bytes(data))
+    except ContractError as e:
+        raise ContractError(f'{topic.name}: {e}') from None
+    check_finite(topic, out[1])
+    return out

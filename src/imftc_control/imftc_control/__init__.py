@@ -1,0 +1,1 @@
+"""Input-output linearization controller with fault-tolerant compensation (core + node)."""

@@ -1,0 +1,1 @@
+"""Electric-vehicle longitudinal dynamics and driver speed reference (core + node)."""

@@ -1,0 +1,1 @@
+"""Adaptive Luenberger observer and extended Kalman filter (core + lifecycle nodes)."""

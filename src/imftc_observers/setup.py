@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'imftc_observers'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='imftc engineers',
+    maintainer_email='eng@imftc.dev',
+    description='Adaptive Luenberger observer and extended Kalman filter (core + lifecycle nodes).',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'observer_node = imftc_observers.observer_node:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Induction-motor alpha-beta plant and current-sensor fault injector (core + nodes)."""

@@ -1,0 +1,661 @@
+"""Fault models: current-sensor faults and the eq. 1 "actuator" fault f_s (paper section 2.1).
+
+Two distinct fault paths, kept apart on purpose:
+
+1. **Current-sensor faults** (:class:`SensorFault`, :class:`SensorFaultInjector`). They corrupt
+   only the *measured* stator current that the observers/controller see; the plant state is
+   untouched. The paper's harmonic fault (eq. 6-7),
+
+   ``i_s_alpha -> i_s_alpha + F_hs1``, ``F_hs1 = sum_i A_i sin(omega_i t + phi_i)``,
+   ``i_s_beta  -> i_s_beta  + F_hs2``, ``F_hs2 = sum_i A_i cos(omega_i t + phi_i)``,
+
+   is the ``harmonic`` fault on channel ``'alpha_beta'``. Equivalently (eq. 8-11, exosystem
+   view) the harmonic is the output ``Theta_1 psi_f``/``Theta_2 psi_f`` of the linear
+   oscillator ``psi_f' = lambda_f psi_f`` with 2x2 blocks ``[[0, w_i], [-w_i, 0]]``; see
+   :func:`harmonic_exosystem` / :func:`exosystem_state`. The other sensor faults (offset, gain,
+   stuck, dropout, noise, single-phase harmonic) are not in the paper; they are the standard
+   current-sensor fault classes and act on the individual phase sensors a, b, c.
+
+2. **Dynamics ("actuator") fault** f_s (eq. 1, ``x' = F + G u + gamma f_s``, gamma = [I2; 0]):
+   :class:`DynamicsFault` / :class:`DynamicsFaultSource` / :func:`dynamics_fault` give
+   ``(f_s1, f_s2)`` in A/s, which the plant adds to ``di_s_alpha/dt``, ``di_s_beta/dt``
+   (``motor.derivatives(..., f_s1, f_s2)``). It uses the eq. 7 waveform with A_i in A/s.
+
+Sensor measurement chain (deterministic, documented order), for every control sample t:
+
+* true phase currents ``x_a, x_b, x_c = inverse_clarke(i_alpha, i_beta)`` (zero-sequence free);
+* per phase, in this order:
+
+  1. ``gain``:    ``m = (1 + gain_error) * x`` (several active gain faults on one phase multiply);
+  2. ``offset``:  ``m += bias`` (summed; the offset is *not* scaled by the gain);
+  3. ``harmonic``: ``m += sum A sin(w t + phi)`` for a phase-channel harmonic, and
+     ``m += inverse_clarke(F_hs1, F_hs2)[phase]`` for an ``'alpha_beta'`` harmonic (so that,
+     by linearity, Clarke of the result adds exactly eq. 7 to alpha/beta);
+  4. ``noise``:   ``m += std * N(0, 1)`` (one draw per active noise fault, in list order, from the
+     injector's ``numpy.random.default_rng(seed)``);
+  5. override ``stuck`` / ``dropout``: the phase output is replaced by the value frozen at the
+     fault's first active sample (the output of steps 1-4 at that sample, or ``value`` if
+     given), or by 0. If several overrides are active on one phase, the *last one in the fault
+     list* wins.
+
+* measured ``(i_alpha, i_beta) = clarke(m_a, m_b, m_c)``.
+
+Fast paths: with no active fault the inputs are returned unchanged (bitwise); with only
+``'alpha_beta'`` harmonics active the result is ``(i_alpha + F_hs1, i_beta + F_hs2)`` computed
+directly (identical to the general chain up to ~1 ulp rounding of the Clarke round trip).
+
+A fault is active for ``start <= t < end`` (``end`` may be ``math.inf``). Frequencies are the
+total pulsation frequency in Hz (the paper's ``omega_i = 2 pi (f_i + f_a)``, eq. 9, i.e. the
+caller folds ``f_a`` into ``frequency_hz``); a negative frequency is allowed (it reverses the
+rotation sense of the (sin, cos) pair).
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from .motor import clarke, inverse_clarke
+
+TWO_PI = 2.0 * math.pi
+
+SENSOR_FAULT_TYPES = ('harmonic', 'offset', 'gain', 'stuck', 'dropout', 'noise')
+PHASE_CHANNELS = ('a', 'b', 'c')
+HARMONIC_CHANNELS = ('alpha_beta',) + PHASE_CHANNELS
+DYNAMICS_FAULT_TYPE = 'dynamics_harmonic'
+
+# Type-specific keys of a sensor fault (besides type, channel, start, end).
+_TYPE_KEYS = {
+    'harmonic': ('components',),
+    'offset': ('bias',),
+    'gain': ('gain_error',),
+    'stuck': ('value',),
+    'dropout': (),
+    'noise': ('std',),
+}
+_REQUIRED_TYPE_KEYS = {
+    'harmonic': ('components',),
+    'offset': ('bias',),
+    'gain': ('gain_error',),
+    'stuck': (),
+    'dropout': (),
+    'noise': ('std',),
+}
+_COMMON_SENSOR_KEYS = ('type', 'channel', 'start', 'end')
+_ALL_SENSOR_KEYS = frozenset(_COMMON_SENSOR_KEYS + ('components', 'bias', 'gain_error',
+                                                   'value', 'std'))
+_DYNAMICS_KEYS = frozenset(('type', 'components', 'start', 'end'))
+_COMPONENT_KEYS = frozenset(('frequency_hz', 'amplitude', 'phase'))
+# Field defaults used to detect "field set but not used by this type".
+_FIELD_DEFAULTS = {'components': (), 'bias': 0.0, 'gain_error': 0.0, 'value': None, 'std': 0.0}
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+
+
+def _check_finite(v, key: str) -> None:
+    if not (_is_real(v) and math.isfinite(v)):
+        raise ValueError(f'{key}: must be a finite number, got {v!r}')
+
+
+def _check_window(start, end, prefix: str) -> None:
+    _check_finite(start, f'{prefix}.start')
+    if not _is_real(end) or math.isnan(end):
+        raise ValueError(f'{prefix}.end: must be a number or inf, got {end!r}')
+    if not end > start:
+        raise ValueError(f'{prefix}.end: must be > start ({start!r}), got {end!r}')
+
+
+# --------------------------------------------------------------------------------------------
+# Data classes
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class HarmonicComponent:
+    """One harmonic of paper eq. 7: ``A sin(omega t + phi)`` / ``A cos(omega t + phi)``.
+
+    ``omega = 2 pi frequency_hz`` (eq. 9's ``omega_i = 2 pi (f_i + f_a)`` with ``f_a`` folded
+    in). ``amplitude`` is in A for a sensor fault (eq. 6-7) and in A/s for the dynamics fault
+    f_s (eq. 1). ``phase`` in rad.
+    """
+
+    frequency_hz: float
+    amplitude: float
+    phase: float = 0.0
+
+    def validate(self, prefix: str = 'component') -> None:
+        """Raise ValueError('<prefix>.<key>: reason') for non-finite numbers."""
+        for key in ('frequency_hz', 'amplitude', 'phase'):
+            _check_finite(getattr(self, key), f'{prefix}.{key}')
+
+    @property
+    def omega(self) -> float:
+        """Pulsation omega_i = 2 pi f (rad/s), paper eq. 7/9."""
+        return TWO_PI * self.frequency_hz
+
+
+def _validate_components(components, prefix: str) -> None:
+    if not isinstance(components, tuple) or len(components) == 0:
+        raise ValueError(f'{prefix}.components: must be a non-empty tuple of '
+                         f'HarmonicComponent, got {components!r}')
+    for k, c in enumerate(components):
+        if not isinstance(c, HarmonicComponent):
+            raise ValueError(f'{prefix}.components[{k}]: must be a HarmonicComponent, '
+                             f'got {c!r}')
+        c.validate(f'{prefix}.components[{k}]')
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """One current-sensor fault, active for ``start <= t < end`` (seconds).
+
+    Fields by ``type`` (other type-specific fields must stay at their defaults):
+
+    * ``harmonic`` - ``components`` (tuple of :class:`HarmonicComponent`, amplitudes in A).
+      ``channel='alpha_beta'``: paper eq. 6-7, ``i_alpha += sum A sin(w t + phi)``,
+      ``i_beta += sum A cos(w t + phi)``. ``channel`` in a/b/c: ``i_x += sum A sin(w t + phi)``
+      (not in the paper).
+    * ``offset`` - ``bias`` (A): ``i_x += bias``.
+    * ``gain``   - ``gain_error`` (-): ``i_x = (1 + gain_error) i_x``.
+    * ``stuck``  - ``value`` (A) or None: output frozen at ``value``, or at the sensor's output
+      at the first active sample when None.
+    * ``dropout`` - output 0.
+    * ``noise``  - ``std`` (A): additive zero-mean Gaussian noise.
+
+    Offset/gain/stuck/dropout/noise are not in the paper (classical current-sensor faults).
+    """
+
+    type: str
+    channel: str
+    start: float
+    end: float = math.inf
+    components: Tuple[HarmonicComponent, ...] = ()
+    bias: float = 0.0
+    gain_error: float = 0.0
+    value: Optional[float] = None
+    std: float = 0.0
+
+    def validate(self, prefix: str = 'fault') -> None:
+        """Raise ValueError('<prefix>.<key>: reason') (e.g. 'faults[2].std: ...')."""
+        if self.type not in SENSOR_FAULT_TYPES:
+            raise ValueError(f'{prefix}.type: unknown sensor fault type {self.type!r}; '
+                             f'expected one of {SENSOR_FAULT_TYPES}')
+        allowed = HARMONIC_CHANNELS if self.type == 'harmonic' else PHASE_CHANNELS
+        if self.channel not in allowed:
+            raise ValueError(f'{prefix}.channel: {self.channel!r} is not valid for type '
+                             f'{self.type!r}; expected one of {allowed}')
+        _check_window(self.start, self.end, prefix)
+        used = _TYPE_KEYS[self.type]
+        for key, default in _FIELD_DEFAULTS.items():
+            if key not in used and getattr(self, key) != default:
+                raise ValueError(f'{prefix}.{key}: not used by type {self.type!r}')
+        if self.type == 'harmonic':
+            _validate_components(self.components, prefix)
+        elif self.type == 'offset':
+            _check_finite(self.bias, f'{prefix}.bias')
+        elif self.type == 'gain':
+            _check_finite(self.gain_error, f'{prefix}.gain_error')
+        elif self.type == 'stuck':
+            if self.value is not None:
+                _check_finite(self.value, f'{prefix}.value')
+        elif self.type == 'noise':
+            _check_finite(self.std, f'{prefix}.std')
+            if self.std < 0:
+                raise ValueError(f'{prefix}.std: must be >= 0, got {self.std!r}')
+
+    def active(self, t: float) -> bool:
+        """True for start <= t < end."""
+        return self.start <= t < self.end
+
+
+@dataclass(frozen=True)
+class DynamicsFault:
+    """Paper eq. 1 actuator fault ``gamma f_s`` with the eq. 7 waveform, A_i in A/s.
+
+    ``f_s1 = sum A_i sin(omega_i t + phi_i)``, ``f_s2 = sum A_i cos(omega_i t + phi_i)`` for
+    ``start <= t < end``, else 0. gamma = [I2; 0] (eq. 4): f_s adds to di_s_alpha/dt and
+    di_s_beta/dt only.
+    """
+
+    components: Tuple[HarmonicComponent, ...]
+    start: float
+    end: float = math.inf
+
+    type = DYNAMICS_FAULT_TYPE  # class attribute (not a field): the only dynamics fault type
+
+    def validate(self, prefix: str = 'fault') -> None:
+        """Raise ValueError('<prefix>.<key>: reason')."""
+        _check_window(self.start, self.end, prefix)
+        _validate_components(self.components, prefix)
+
+    def active(self, t: float) -> bool:
+        """True for start <= t < end."""
+        return self.start <= t < self.end
+
+    def value(self, t: float) -> Tuple[float, float]:
+        """(f_s1, f_s2) in A/s at time t (paper eq. 1 with eq. 7 waveform)."""
+        if not (self.start <= t < self.end):
+            return 0.0, 0.0
+        f1 = f2 = 0.0
+        for c in self.components:
+            arg = TWO_PI * c.frequency_hz * t + c.phase
+            f1 += c.amplitude * math.sin(arg)
+            f2 += c.amplitude * math.cos(arg)
+        return f1, f2
+
+
+# --------------------------------------------------------------------------------------------
+# Exosystem view (paper eq. 8-11)
+# --------------------------------------------------------------------------------------------
+def harmonic_exosystem(components: Sequence[HarmonicComponent]):
+    """Paper eq. 8-11 for a list of n harmonics: returns (lambda_f, Theta_1, Theta_2).
+
+    ``lambda_f`` (2n x 2n) = diag([[0, w_i], [-w_i, 0]]) (eq. 9); ``Theta_1 = [1 0 1 0 ...]``,
+    ``Theta_2 = [0 1 0 1 ...]`` (eq. 11). With ``psi_f = exosystem_state(components, t)``,
+    ``psi_f' = lambda_f psi_f`` and ``Theta_1 psi_f = F_hs1``, ``Theta_2 psi_f = F_hs2``
+    (eq. 10 == eq. 6-7). The paper's 4 n_f + 2 states are the special case of its particular
+    rotor/stator frequency list; here n is simply len(components).
+    """
+    n = len(components)
+    lam = np.zeros((2 * n, 2 * n))
+    theta1 = np.zeros(2 * n)
+    theta2 = np.zeros(2 * n)
+    for k, c in enumerate(components):
+        w = c.omega
+        lam[2 * k, 2 * k + 1] = w
+        lam[2 * k + 1, 2 * k] = -w
+        theta1[2 * k] = 1.0
+        theta2[2 * k + 1] = 1.0
+    return lam, theta1, theta2
+
+
+def exosystem_state(components: Sequence[HarmonicComponent], t: float) -> np.ndarray:
+    """psi_f(t) of paper eq. 8: [A_1 sin(w_1 t + phi_1), A_1 cos(w_1 t + phi_1), ...]."""
+    psi = np.empty(2 * len(components))
+    for k, c in enumerate(components):
+        arg = c.omega * t + c.phase
+        psi[2 * k] = c.amplitude * math.sin(arg)
+        psi[2 * k + 1] = c.amplitude * math.cos(arg)
+    return psi
+
+
+# --------------------------------------------------------------------------------------------
+# Sensor fault injector
+# --------------------------------------------------------------------------------------------
+_NOISE_BLOCK = 1024
+_ZERO_ERR = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class _Plan:
+    """Pre-digested set of faults active on one interval between fault boundaries."""
+
+    __slots__ = ('n_active', 'ab', 'phase', 'gain', 'offset', 'ph_harm', 'noise', 'override',
+                 'stuck_ids')
+
+    def __init__(self, faults, active_ids):
+        ch_idx = {'a': 0, 'b': 1, 'c': 2}
+        self.n_active = len(active_ids)
+        ab = []
+        gain = [1.0, 1.0, 1.0]
+        offset = [0.0, 0.0, 0.0]
+        ph_harm = [[], [], []]
+        noise = []
+        override = []
+        phase = False
+        for i in active_ids:
+            f = faults[i]
+            if f.type == 'harmonic' and f.channel == 'alpha_beta':
+                ab.extend((c.omega, c.amplitude, c.phase) for c in f.components)
+                continue
+            phase = True
+            j = ch_idx[f.channel]
+            if f.type == 'gain':
+                gain[j] *= 1.0 + f.gain_error
+            elif f.type == 'offset':
+                offset[j] += f.bias
+            elif f.type == 'harmonic':
+                ph_harm[j].extend((c.omega, c.amplitude, c.phase) for c in f.components)
+            elif f.type == 'noise':
+                noise.append((j, f.std))
+            elif f.type == 'stuck':
+                override.append((j, i, f.value))
+            elif f.type == 'dropout':
+                override.append((j, i, 0.0))
+        self.ab = tuple(ab)
+        self.phase = phase
+        self.gain = tuple(gain)
+        self.offset = tuple(offset)
+        self.ph_harm = tuple(tuple(h) for h in ph_harm)
+        self.noise = tuple(noise)
+        self.override = tuple(override)
+        self.stuck_ids = frozenset(i for i in active_ids
+                                   if faults[i].type == 'stuck' and faults[i].value is None)
+
+
+class SensorFaultInjector:
+    """Corrupts the measured stator current (paper eq. 6-7 plus per-phase sensor faults).
+
+    ``measure(t, i_alpha, i_beta)`` is the hot path (once per control sample). The chain and its
+    order are described in the module docstring. Deterministic: the noise comes from
+    ``numpy.random.default_rng(seed)`` owned here, drawn in blocks of 1024 and consumed one
+    value per active noise fault per call (list order); the same sequence of calls gives
+    bitwise-identical outputs. ``reset()`` restores the initial state (RNG and stuck memory).
+    """
+
+    def __init__(self, faults: Sequence[SensorFault] = (), seed: int = 0):
+        if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+                and seed >= 0):
+            raise ValueError(f'seed: must be an integer >= 0, got {seed!r}')
+        faults = tuple(faults)
+        for i, f in enumerate(faults):
+            if not isinstance(f, SensorFault):
+                raise ValueError(f'faults[{i}]: must be a SensorFault, got {type(f).__name__}')
+            f.validate(f'faults[{i}]')
+        self.faults = faults
+        self.seed = int(seed)
+        bounds = sorted({f.start for f in faults} | {f.end for f in faults
+                                                     if math.isfinite(f.end)})
+        self._bounds = bounds
+        # One plan per interval [bounds[k-1], bounds[k]) (k = 0 .. len(bounds)); None if empty.
+        plans = []
+        for k in range(len(bounds) + 1):
+            t_probe = bounds[k - 1] if k > 0 else -math.inf
+            ids = [i for i, f in enumerate(faults) if f.start <= t_probe < f.end]
+            plans.append(_Plan(faults, ids) if ids else None)
+        self._plans = plans
+        self.reset()
+
+    def reset(self) -> None:
+        """Restore the initial state: fresh default_rng(seed), empty stuck memory."""
+        self.rng = np.random.default_rng(self.seed)
+        self._nbuf = []
+        self._nidx = 0
+        self._stuck = {}          # fault index -> frozen phase value
+        self._plan = None
+        self._lo = math.inf       # forces _select() on the first call
+        self._hi = -math.inf
+        self._rec = None          # (t, i_alpha, i_beta, m_alpha, m_beta, errors)
+
+    # -- internals ---------------------------------------------------------------------------
+    def _select(self, t: float) -> None:
+        """Pick the plan of the interval containing t (called only when t leaves [lo, hi))."""
+        if math.isnan(t):
+            raise ValueError('t: must not be NaN')
+        b = self._bounds
+        k = bisect.bisect_right(b, t)
+        self._lo = b[k - 1] if k > 0 else -math.inf
+        self._hi = b[k] if k < len(b) else math.inf
+        self._plan = self._plans[k]
+        keep = self._plan.stuck_ids if self._plan is not None else ()
+        for i in [i for i in self._stuck if i not in keep]:
+            del self._stuck[i]    # a stuck fault that ended forgets its frozen value
+
+    def _normal(self) -> float:
+        if self._nidx >= len(self._nbuf):
+            self._nbuf = self.rng.standard_normal(_NOISE_BLOCK).tolist()
+            self._nidx = 0
+        v = self._nbuf[self._nidx]
+        self._nidx += 1
+        return v
+
+    def _general(self, t, i_alpha, i_beta, plan):
+        f1 = f2 = 0.0
+        sin, cos = math.sin, math.cos
+        for w, amp, ph in plan.ab:          # paper eq. 7
+            arg = w * t + ph
+            f1 += amp * sin(arg)
+            f2 += amp * cos(arg)
+        if not plan.phase:                  # eq. 6 directly in alpha-beta
+            m_alpha = i_alpha + f1
+            m_beta = i_beta + f2
+            ha, hb, hc = inverse_clarke(f1, f2)
+            return m_alpha, m_beta, (m_alpha - i_alpha, m_beta - i_beta, ha, hb, hc)
+        x = inverse_clarke(i_alpha, i_beta)
+        h = inverse_clarke(f1, f2) if plan.ab else (0.0, 0.0, 0.0)
+        g, o = plan.gain, plan.offset
+        m = [g[0] * x[0] + o[0] + h[0], g[1] * x[1] + o[1] + h[1], g[2] * x[2] + o[2] + h[2]]
+        for j in range(3):
+            for w, amp, ph in plan.ph_harm[j]:
+                m[j] += amp * sin(w * t + ph)
+        for j, std in plan.noise:
+            m[j] += std * self._normal()
+        if plan.override:
+            stuck = self._stuck
+            for j, i, v in plan.override:   # list order: the last override wins
+                if v is None:               # stuck at the first active sample's output
+                    v = stuck.get(i)
+                    if v is None:
+                        v = stuck[i] = m[j]
+                m[j] = v
+        m_alpha, m_beta = clarke(m[0], m[1], m[2])
+        return m_alpha, m_beta, (m_alpha - i_alpha, m_beta - i_beta,
+                                 m[0] - x[0], m[1] - x[1], m[2] - x[2])
+
+    # -- public ------------------------------------------------------------------------------
+    def measure(self, t: float, i_alpha: float, i_beta: float) -> Tuple[float, float]:
+        """Measured (i_alpha, i_beta) at sample time t (paper eq. 6-7 + sensor faults).
+
+        With no active fault the inputs are returned unchanged (same objects, bitwise).
+        """
+        if not (self._lo <= t < self._hi):
+            self._select(t)
+        plan = self._plan
+        if plan is None:
+            self._rec = (t, i_alpha, i_beta, i_alpha, i_beta, _ZERO_ERR)
+            return i_alpha, i_beta
+        m_alpha, m_beta, err = self._general(t, i_alpha, i_beta, plan)
+        self._rec = (t, i_alpha, i_beta, m_alpha, m_beta, err)
+        return m_alpha, m_beta
+
+    def last_error(self) -> Tuple[float, float, float, float, float]:
+        """Injected error of the last measure(): (e_alpha, e_beta, e_a, e_b, e_c), meas - true.
+
+        Not in the paper; for recording ground truth. Zeros before the first call.
+        """
+        return self._rec[5] if self._rec is not None else _ZERO_ERR
+
+    def truth(self, t: float, i_alpha: float, i_beta: float) -> dict:
+        """Ground truth of the sensor corruption at t, for recording (not in the paper).
+
+        If (t, i_alpha, i_beta) equal the arguments of the last measure() call, that
+        measurement is reported (no new noise is drawn, stuck memory untouched); otherwise
+        truth() performs the measurement itself (it then replaces measure() for this sample).
+        Keys: 'i_alpha_meas', 'i_beta_meas', errors 'alpha', 'beta', 'a', 'b', 'c'
+        (measured - true, A) and 'n_active' (number of active sensor faults).
+        """
+        rec = self._rec
+        if rec is None or not (rec[0] == t and rec[1] == i_alpha and rec[2] == i_beta):
+            self.measure(t, i_alpha, i_beta)
+            rec = self._rec
+        e = rec[5]
+        plan = self._plan
+        return {'i_alpha_meas': rec[3], 'i_beta_meas': rec[4],
+                'alpha': e[0], 'beta': e[1], 'a': e[2], 'b': e[3], 'c': e[4],
+                'n_active': plan.n_active if plan is not None else 0}
+
+    def active_faults(self, t: float) -> Tuple[int, ...]:
+        """Indices of the faults active at t (start <= t < end)."""
+        return tuple(i for i, f in enumerate(self.faults) if f.start <= t < f.end)
+
+
+# --------------------------------------------------------------------------------------------
+# Dynamics fault f_s (paper eq. 1)
+# --------------------------------------------------------------------------------------------
+def dynamics_fault(faults: Sequence[DynamicsFault], t: float) -> Tuple[float, float]:
+    """(f_s1, f_s2) in A/s at t: sum over active faults of the eq. 7 waveform (paper eq. 1).
+
+    Plain reference implementation; in a hot loop use :class:`DynamicsFaultSource`.
+    """
+    f1 = f2 = 0.0
+    for f in faults:
+        a, b = f.value(t)
+        f1 += a
+        f2 += b
+    return f1, f2
+
+
+class DynamicsFaultSource:
+    """Fast evaluator of paper eq. 1's f_s = [f_s1, f_s2] (A/s) for a list of DynamicsFault.
+
+    ``source(t)`` returns ``(f_s1, f_s2)``; (0.0, 0.0) when no fault is active. Same result as
+    :func:`dynamics_fault` (same summation order).
+    """
+
+    def __init__(self, faults: Sequence[DynamicsFault] = ()):
+        faults = tuple(faults)
+        for i, f in enumerate(faults):
+            if not isinstance(f, DynamicsFault):
+                raise ValueError(f'faults[{i}]: must be a DynamicsFault, got {type(f).__name__}')
+            f.validate(f'faults[{i}]')
+        self.faults = faults
+        self._bounds = sorted({f.start for f in faults} | {f.end for f in faults
+                                                           if math.isfinite(f.end)})
+        self._sets = []
+        for k in range(len(self._bounds) + 1):
+            t_probe = self._bounds[k - 1] if k > 0 else -math.inf
+            # per active fault, its components, so the summation order equals dynamics_fault()
+            self._sets.append(tuple(
+                tuple((TWO_PI * c.frequency_hz, c.amplitude, c.phase) for c in f.components)
+                for f in faults if f.start <= t_probe < f.end))
+        self._lo = math.inf
+        self._hi = -math.inf
+        self._cur = ()
+
+    def __call__(self, t: float) -> Tuple[float, float]:
+        if not (self._lo <= t < self._hi):
+            if math.isnan(t):
+                raise ValueError('t: must not be NaN')
+            b = self._bounds
+            k = bisect.bisect_right(b, t)
+            self._lo = b[k - 1] if k > 0 else -math.inf
+            self._hi = b[k] if k < len(b) else math.inf
+            self._cur = self._sets[k]
+        if not self._cur:
+            return 0.0, 0.0
+        f1 = f2 = 0.0
+        sin, cos = math.sin, math.cos
+        for comps in self._cur:
+            a = b = 0.0
+            for w, amp, ph in comps:
+                arg = w * t + ph
+                a += amp * sin(arg)
+                b += amp * cos(arg)
+            f1 += a
+            f2 += b
+        return f1, f2
+
+
+# --------------------------------------------------------------------------------------------
+# Parsing from YAML-like dicts
+# --------------------------------------------------------------------------------------------
+def _num(v, key: str, allow_inf: bool = False) -> float:
+    if allow_inf and (v is None or (isinstance(v, str)
+                                    and v.strip().lower() in ('inf', '+inf', 'infinity'))):
+        return math.inf
+    if not _is_real(v):
+        raise ValueError(f'{key}: must be a number, got {v!r}')
+    v = float(v)
+    if math.isnan(v) or (not allow_inf and not math.isfinite(v)):
+        raise ValueError(f'{key}: must be a finite number, got {v!r}')
+    return v
+
+
+def _check_mapping(d, prefix: str, allowed) -> None:
+    if not isinstance(d, dict):
+        raise ValueError(f'{prefix}: must be a mapping, got {type(d).__name__}')
+    for key in d:
+        if key not in allowed:
+            raise ValueError(f'{prefix}.{key}: unknown key')
+
+
+def _parse_components(items, prefix: str) -> Tuple[HarmonicComponent, ...]:
+    if not isinstance(items, (list, tuple)) or len(items) == 0:
+        raise ValueError(f'{prefix}: must be a non-empty list of '
+                         f'{{frequency_hz, amplitude, phase}}, got {items!r}')
+    out = []
+    for k, d in enumerate(items):
+        p = f'{prefix}[{k}]'
+        _check_mapping(d, p, _COMPONENT_KEYS)
+        for key in ('frequency_hz', 'amplitude'):
+            if key not in d:
+                raise ValueError(f'{p}.{key}: missing required key')
+        out.append(HarmonicComponent(
+            frequency_hz=_num(d['frequency_hz'], f'{p}.frequency_hz'),
+            amplitude=_num(d['amplitude'], f'{p}.amplitude'),
+            phase=_num(d.get('phase', 0.0), f'{p}.phase')))
+    return tuple(out)
+
+
+def parse_sensor_faults(items, prefix: str = 'faults.sensor') -> Tuple[SensorFault, ...]:
+    """Build validated SensorFaults from a list of dicts (YAML), naming offending keys.
+
+    Each dict: ``type``, ``channel``, ``start`` (required), ``end`` (optional; None, .inf or
+    'inf' mean never), plus the type's keys: harmonic ``components`` (list of
+    ``{frequency_hz, amplitude, phase}``), offset ``bias``, gain ``gain_error``, stuck
+    ``value`` (optional), noise ``std``. None/empty list -> no faults. Not in the paper.
+    """
+    if items is None:
+        return ()
+    if not isinstance(items, (list, tuple)):
+        raise ValueError(f'{prefix}: must be a list, got {type(items).__name__}')
+    out = []
+    for i, d in enumerate(items):
+        p = f'{prefix}[{i}]'
+        _check_mapping(d, p, _ALL_SENSOR_KEYS)
+        for key in ('type', 'channel', 'start'):
+            if key not in d:
+                raise ValueError(f'{p}.{key}: missing required key')
+        typ = d['type']
+        if typ not in SENSOR_FAULT_TYPES:
+            raise ValueError(f'{p}.type: unknown sensor fault type {typ!r}; '
+                             f'expected one of {SENSOR_FAULT_TYPES}')
+        for key in d:
+            if key not in _COMMON_SENSOR_KEYS and key not in _TYPE_KEYS[typ]:
+                raise ValueError(f'{p}.{key}: not valid for type {typ!r}')
+        for key in _REQUIRED_TYPE_KEYS[typ]:
+            if key not in d:
+                raise ValueError(f'{p}.{key}: missing required key for type {typ!r}')
+        kw = {}
+        if 'components' in d:
+            kw['components'] = _parse_components(d['components'], f'{p}.components')
+        for key in ('bias', 'gain_error', 'std'):
+            if key in d:
+                kw[key] = _num(d[key], f'{p}.{key}')
+        if d.get('value') is not None:
+            kw['value'] = _num(d['value'], f'{p}.value')
+        f = SensorFault(type=typ, channel=d['channel'], start=_num(d['start'], f'{p}.start'),
+                        end=_num(d.get('end'), f'{p}.end', allow_inf=True), **kw)
+        f.validate(p)
+        out.append(f)
+    return tuple(out)
+
+
+def parse_dynamics_faults(items, prefix: str = 'faults.dynamics') -> Tuple[DynamicsFault, ...]:
+    """Build validated DynamicsFaults (paper eq. 1 f_s) from a list of dicts (YAML).
+
+    Each dict: ``components`` and ``start`` (required), ``end`` (optional), ``type``
+    (optional, must be 'dynamics_harmonic'). Component amplitudes are in A/s.
+    """
+    if items is None:
+        return ()
+    if not isinstance(items, (list, tuple)):
+        raise ValueError(f'{prefix}: must be a list, got {type(items).__name__}')
+    out = []
+    for i, d in enumerate(items):
+        p = f'{prefix}[{i}]'
+        _check_mapping(d, p, _DYNAMICS_KEYS)
+        if d.get('type', DYNAMICS_FAULT_TYPE) != DYNAMICS_FAULT_TYPE:
+            raise ValueError(f'{p}.type: unknown dynamics fault type {d["type"]!r}; '
+                             f'expected {DYNAMICS_FAULT_TYPE!r}')
+        for key in ('components', 'start'):
+            if key not in d:
+                raise ValueError(f'{p}.{key}: missing required key')
+        f = DynamicsFault(components=_parse_components(d['components'], f'{p}.components'),
+                          start=_num(d['start'], f'{p}.start'),
+                          end=_num(d.get('end'), f'{p}.end', allow_inf=True))
+        f.validate(p)
+        out.append(f)
+    return tuple(out)

@@ -1,0 +1,195 @@
+"""Induction-motor model in the stationary alpha-beta frame (paper section 2.1, eq. 1-5).
+
+Conventions (see docs/model.md):
+
+* Amplitude-invariant Clarke transform, so the electromagnetic torque carries the factor 3/2:
+  ``T_e = (3/2) p (Lm/Lr) (phi_r_alpha i_s_beta - phi_r_beta i_s_alpha)``.
+* ``omega`` is the mechanical rotor speed (rad/s). The paper writes the electrical equations
+  with a single ``omega``; physically the flux rotates with the electrical speed ``p*omega``,
+  so ``p*omega`` appears in F (eq. 2) here.
+* The paper omits the mechanical equation's friction and the pole-pair number; we use
+  ``J domega/dt = T_e - T_L - f_v omega`` with p = 2 and a small viscous f_v (both configurable).
+* f_s (eq. 1, "actuator fault") enters the two current derivatives with gamma = [I2; 0].
+
+State vector ``x = [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega, theta]`` (theta is the
+mechanical rotor angle, kept for completeness and wrapped to [0, 2*pi)).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+N_STATE = 6
+STATE_NAMES = ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega', 'theta')
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Machine parameters. Defaults: paper Table 2 (1 kW, 5 N.m); p and f_v are our choice.
+
+    f_v = 1e-4 N.m.s/rad keeps the no-load DOL slip below 0.02 % (docs/model.md).
+    """
+
+    Rs: float = 1.275
+    Rr: float = 5.1498
+    Ls: float = 0.4991
+    Lr: float = 0.4331
+    Lm: float = 0.4331
+    J: float = 0.0035
+    p: int = 2
+    f_v: float = 1.0e-4
+
+    def validate(self, prefix: str = 'motor') -> None:
+        """Raise ValueError('<key>: reason') for physically impossible values."""
+        for key in ('Rs', 'Rr', 'Ls', 'Lr', 'Lm', 'J'):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f'{prefix}.{key}: must be a finite number > 0, got {v!r}')
+        if not (isinstance(self.p, int) and self.p >= 1):
+            raise ValueError(f'{prefix}.p: pole pairs must be an integer >= 1, got {self.p!r}')
+        if not (math.isfinite(self.f_v) and self.f_v >= 0):
+            raise ValueError(f'{prefix}.f_v: must be finite and >= 0, got {self.f_v!r}')
+        if self.Lm ** 2 >= self.Ls * self.Lr:
+            raise ValueError(f'{prefix}.Lm: Lm^2 must be < Ls*Lr (sigma > 0), '
+                             f'got Lm^2={self.Lm ** 2:.6g} >= Ls*Lr={self.Ls * self.Lr:.6g}')
+
+    def coefficients(self, Rs_factor: float = 1.0, Rr_factor: float = 1.0) -> 'MotorCoeffs':
+        """Paper eq. 5 coefficients, optionally with scaled resistances (paper section 6)."""
+        return MotorCoeffs.from_params(self, self.Rs * Rs_factor, self.Rr * Rr_factor)
+
+
+@dataclass(frozen=True)
+class MotorCoeffs:
+    """Paper eq. 5: a1..a5, g = g1 = g2, plus sigma, Tr and the torque constant.
+
+    a1 = -(Rs + Rr Lm^2/Lr^2)/(sigma Ls), a2 = Lm/(sigma Ls Lr Tr), a3 = Lm/(sigma Ls Lr),
+    a4 = Lm/Tr, a5 = -1/Tr, g = 1/(sigma Ls), sigma = 1 - Lm^2/(Ls Lr), Tr = Lr/Rr.
+    """
+
+    Rs: float
+    Rr: float
+    Ls: float
+    Lr: float
+    Lm: float
+    J: float
+    p: int
+    f_v: float
+    sigma: float
+    Tr: float
+    a1: float
+    a2: float
+    a3: float
+    a4: float
+    a5: float
+    g: float
+    k_T: float  # T_e = k_T * (phi_ra i_sb - phi_rb i_sa), k_T = 3/2 p Lm/Lr
+
+    @staticmethod
+    def from_params(m: MotorParams, Rs: float, Rr: float) -> 'MotorCoeffs':
+        sigma = 1.0 - m.Lm * m.Lm / (m.Ls * m.Lr)
+        Tr = m.Lr / Rr
+        sLs = sigma * m.Ls
+        return MotorCoeffs(
+            Rs=Rs, Rr=Rr, Ls=m.Ls, Lr=m.Lr, Lm=m.Lm, J=m.J, p=m.p, f_v=m.f_v,
+            sigma=sigma, Tr=Tr,
+            a1=-(Rs + Rr * m.Lm * m.Lm / (m.Lr * m.Lr)) / sLs,
+            a2=m.Lm / (sLs * m.Lr * Tr),
+            a3=m.Lm / (sLs * m.Lr),
+            a4=m.Lm / Tr,
+            a5=-1.0 / Tr,
+            g=1.0 / sLs,
+            k_T=1.5 * m.p * m.Lm / m.Lr,
+        )
+
+
+def torque_e(c: MotorCoeffs, i_sa: float, i_sb: float, phi_ra: float, phi_rb: float) -> float:
+    """Electromagnetic torque, amplitude-invariant Clarke (3/2 factor); paper eq. 22 numerator."""
+    return c.k_T * (phi_ra * i_sb - phi_rb * i_sa)
+
+
+def derivatives(c: MotorCoeffs, i_sa, i_sb, phi_ra, phi_rb, omega,
+                u_a, u_b, T_L, f_s1=0.0, f_s2=0.0):
+    """Right-hand side of paper eq. 1-2 plus the mechanical equation.
+
+    Returns (di_sa, di_sb, dphi_ra, dphi_rb, domega). theta' = omega is added by the caller.
+    """
+    w_e = c.p * omega
+    di_sa = c.a1 * i_sa + c.a2 * phi_ra + c.a3 * w_e * phi_rb + c.g * u_a + f_s1
+    di_sb = c.a1 * i_sb - c.a3 * w_e * phi_ra + c.a2 * phi_rb + c.g * u_b + f_s2
+    dphi_ra = c.a4 * i_sa + c.a5 * phi_ra - w_e * phi_rb
+    dphi_rb = c.a4 * i_sb + w_e * phi_ra + c.a5 * phi_rb
+    T_e = c.k_T * (phi_ra * i_sb - phi_rb * i_sa)
+    domega = (T_e - T_L - c.f_v * omega) / c.J
+    return di_sa, di_sb, dphi_ra, dphi_rb, domega
+
+
+def rk4_step(c: MotorCoeffs, x, u_a, u_b, T_L, h, f_s1=0.0, f_s2=0.0):
+    """One classical RK4 step of length h with inputs held (zero-order hold). Returns a list."""
+    i1, i2, p1, p2, w, th = x
+    k1 = derivatives(c, i1, i2, p1, p2, w, u_a, u_b, T_L, f_s1, f_s2)
+    hh = 0.5 * h
+    k2 = derivatives(c, i1 + hh * k1[0], i2 + hh * k1[1], p1 + hh * k1[2], p2 + hh * k1[3],
+                     w + hh * k1[4], u_a, u_b, T_L, f_s1, f_s2)
+    k3 = derivatives(c, i1 + hh * k2[0], i2 + hh * k2[1], p1 + hh * k2[2], p2 + hh * k2[3],
+                     w + hh * k2[4], u_a, u_b, T_L, f_s1, f_s2)
+    k4 = derivatives(c, i1 + h * k3[0], i2 + h * k3[1], p1 + h * k3[2], p2 + h * k3[3],
+                     w + h * k3[4], u_a, u_b, T_L, f_s1, f_s2)
+    s = h / 6.0
+    out = [x[j] + s * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]) for j in range(5)]
+    # theta' = omega, integrated with the same RK4 weights on the omega stages
+    w2 = w + hh * k1[4]
+    w3 = w + hh * k2[4]
+    w4 = w + h * k3[4]
+    out.append((th + s * (w + 2.0 * w2 + 2.0 * w3 + w4)) % TWO_PI)
+    return out
+
+
+class InductionMotor:
+    """Stateful plant: integrates eq. 1-2 + mechanics over one sample period with RK4 sub-steps.
+
+    Voltage, load torque, the dynamics fault f_s and the resistance factors are held constant
+    over the period (zero-order hold, as an inverter and a digital controller do).
+    """
+
+    def __init__(self, params: MotorParams, n_sub: int = 2, x0=None):
+        params.validate()
+        if not (isinstance(n_sub, int) and n_sub >= 1):
+            raise ValueError(f'plant.n_sub: must be an integer >= 1, got {n_sub!r}')
+        self.params = params
+        self.n_sub = n_sub
+        self.x = [0.0] * N_STATE if x0 is None else [float(v) for v in x0]
+        self._factors = (1.0, 1.0)
+        self.coeffs = params.coefficients()
+
+    def set_resistance_factors(self, Rs_factor: float, Rr_factor: float) -> None:
+        """Time-varying Rs, Rr (paper section 6: +50 % between 14 s and 16 s)."""
+        if (Rs_factor, Rr_factor) != self._factors:
+            self._factors = (Rs_factor, Rr_factor)
+            self.coeffs = self.params.coefficients(Rs_factor, Rr_factor)
+
+    def step(self, u_a: float, u_b: float, T_L: float, Ts: float,
+             f_s1: float = 0.0, f_s2: float = 0.0) -> list:
+        """Advance the state by Ts; returns the new state list (also kept in self.x)."""
+        h = Ts / self.n_sub
+        x = self.x
+        for _ in range(self.n_sub):
+            x = rk4_step(self.coeffs, x, u_a, u_b, T_L, h, f_s1, f_s2)
+        self.x = x
+        return x
+
+    def torque_e(self) -> float:
+        """Electromagnetic torque of the current state (N.m)."""
+        x = self.x
+        return torque_e(self.coeffs, x[0], x[1], x[2], x[3])
+
+
+def clarke(i_a: float, i_b: float, i_c: float):
+    """Amplitude-invariant Clarke transform (a, b, c) -> (alpha, beta)."""
+    return ((2.0 / 3.0) * (i_a - 0.5 * i_b - 0.5 * i_c), (i_b - i_c) / math.sqrt(3.0))
+
+
+def inverse_clarke(i_alpha: float, i_beta: float):
+    """Inverse amplitude-invariant Clarke (alpha, beta) -> (a, b, c) for a zero-sequence-free set."""
+    h = 0.5 * math.sqrt(3.0) * i_beta
+    return i_alpha, -0.5 * i_alpha + h, -0.5 * i_alpha - h

@@ -55,8 +55,8 @@ CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'clock', ('t',), 'simulation 
 MOTOR_STATE = Topic(
     '/motor/state', 'sensor_msgs/msg/JointState', 'joint_state',
     ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega', 'theta', 'torque_e',
-     'T_L', 'Rs', 'Rr'),
-    'true plant state at t_k [A, A, Wb, Wb, rad/s, rad, N.m] and the load/resistances acting')
+     'Rs', 'Rr'),
+    'true plant state at t_k [A, A, Wb, Wb, rad/s, rad, N.m] and Rs, Rr over [t_k, t_k+Ts]')
 CURRENT_MEASURED = Topic(
     '/motor/current_measured', 'geometry_msgs/msg/Vector3Stamped', 'vector3',
     ('i_alpha', 'i_beta', 'unused'), 'measured stator current at t_k (x = alpha, y = beta) [A]')

@@ -1,0 +1,19 @@
+# Sourced by the scripts: the project's environment (venv, colcon install, private ROS domain).
+# Usage: source scripts/env.sh   (runs scripts/setup.sh first, which is idempotent)
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/scripts/setup.sh" || return 1
+export VIRTUAL_ENV="$ROOT/.venv"
+export PATH="$VIRTUAL_ENV/bin:$PATH"
+# colcon's setup scripts reference unset variables: source them without `set -u`.
+_imftc_u=$(set +o | grep nounset); set +u
+export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+# shellcheck disable=SC1091
+source "$ROOT/ros_ws/install/local_setup.bash"
+eval "$_imftc_u"; unset _imftc_u
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# Localhost-only discovery by default: in the host network namespace Fast DDS would otherwise
+# multicast discovery on the external interface. Multi-host runs opt in (docs/multihost.md).
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+export IMFTC_ROOT="$ROOT"
+export PYTHONUNBUFFERED=1

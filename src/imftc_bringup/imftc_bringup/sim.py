@@ -1,0 +1,138 @@
+"""Monolithic reference simulator: every stage of the graph stepped in one loop (the oracle).
+
+It runs the very stage objects the nodes wrap (imftc_*/stages.py) in the lockstep order of the
+graph, for k = 0..N:
+
+    state(k) -> [EV: load(k), ev_state(k), reference(k)]
+             -> [injector: measured(k), truth(k)]
+             -> [observer: estimate(k) from measured(k), voltage(k-1), ftc(k-1)]
+             -> [controller: voltage(k), ftc(k)]
+             -> plant advances to state(k+1) with voltage(k), load(k)
+
+and writes the same topics, message types and bytes as the graph's recorder (contract codec,
+StepWriter order), so `scripts/report.sh` reads both and the two bags can be compared byte for
+byte.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from imftc_common import contract as C
+from imftc_common.scenario import ScenarioError, load
+
+
+def build_stages(scn, observer: str, ftc_enabled: bool):
+    """The five stages of a run, constructed exactly as the nodes construct them."""
+    from imftc_control.stages import ControllerStage
+    from imftc_ev.stages import EVStage
+    from imftc_observers.stages import ObserverStage
+    from imftc_plant.stages import InjectorStage, PlantStage
+    return (PlantStage(scn), EVStage(scn), InjectorStage(scn), ObserverStage(scn, observer),
+            ControllerStage(scn, ftc_enabled))
+
+
+class Encoders:
+    """One encoder per topic; the estimate's encoder depends on the observer's name."""
+
+    def __init__(self):
+        self.by_topic = {t.name: C.codec(t) for t in C.ALL_TOPICS}
+        self.est = self.by_topic[C.ESTIMATE.name]
+
+    def encode_step(self, stamp, clock, state, ev, load_, ref, meas, truth, obs_name, est,
+                    volt, ftc):
+        b = self.by_topic
+        # canonical order == contract.ALL_TOPICS
+        return (b['/clock'].encode(stamp), b['/motor/state'].encode(stamp, state),
+                b['/motor/current_measured'].encode(stamp, meas),
+                b['/fault/truth'].encode(stamp, truth),
+                self.est.encoder(obs_name).encode(stamp, est),
+                b['/control/voltage'].encode(stamp, volt),
+                b['/control/ftc'].encode(stamp, ftc),
+                b['/reference'].encode(stamp, ref),
+                b['/ev/load_torque'].encode(stamp, load_),
+                b['/ev/state'].encode(stamp, ev))
+
+
+def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, progress=None,
+             n_steps=None):
+    """Run the closed loop. `sink(k, payloads)` receives the encoded step (None: no encoding).
+
+    Returns the number of steps run (N+1 samples, k = 0..N).
+    """
+    plant, evs, inj, obs, ctl = build_stages(scn, observer, ftc_enabled)
+    N = scn.run.n_steps if n_steps is None else n_steps
+    Ts_ns = scn.run.Ts_ns
+    enc = Encoders() if sink is not None else None
+    volt = (0.0, 0.0, 0.0)
+    ftc = (0.0,) * len(C.FTC.fields)
+    t_wall = time.perf_counter()
+    next_report = t_wall + 2.0
+    for k in range(N + 1):
+        state = plant.state_values()
+        load_, ev, ref = evs.step(k, state)
+        meas, truth = inj.step(k, state)
+        est = obs.step(meas, volt, ftc)
+        volt, ftc = ctl.step(est, meas, ref)
+        if enc is not None:
+            stamp = k * Ts_ns
+            sink(k, enc.encode_step(stamp, None, state, ev, load_, ref, meas, truth, obs.name,
+                                    est, volt, ftc))
+        if k < N:
+            plant.advance(k, volt[0], volt[1], load_[0])
+        if progress is not None and (k & 1023) == 0:
+            now = time.perf_counter()
+            if now >= next_report:
+                next_report = now + 2.0
+                progress(k, N, now - t_wall)
+    return N + 1
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='sim.sh', description=__doc__.splitlines()[0])
+    ap.add_argument('--scenario', required=True, help='scenario YAML (ros_ws/scenarios/...)')
+    ap.add_argument('--observer', required=True, help="'lo' or 'ekf'")
+    ap.add_argument('--no-ftc', action='store_true', help='disable fault-tolerant compensation')
+    ap.add_argument('--out', required=True, help='output MCAP file')
+    ap.add_argument('--quiet', action='store_true')
+    a = ap.parse_args(argv)
+    if a.observer not in C.OBSERVER_NAMES:
+        print(f"sim: unknown observer '{a.observer}' (expected 'lo' or 'ekf')", file=sys.stderr)
+        return 2
+    try:
+        scn = load(a.scenario)
+    except ScenarioError as e:
+        print(f'sim: {e}', file=sys.stderr)
+        return 2
+    from imftc_common.bag import BagWriter
+    Ts = scn.run.Ts
+
+    def progress(k, N, dt):
+        print(f'sim: t = {k * Ts:7.3f} s / {N * Ts:.3f} s   {k / dt:8.0f} steps/s', flush=True)
+
+    t0 = time.perf_counter()
+    from imftc_common.steps import StepWriter
+    with BagWriter(a.out) as w:
+        w.add_metadata('imftc_run', run_metadata(scn, a.observer, not a.no_ftc))
+        sw = StepWriter(w, scn.run.Ts_ns)
+        n = simulate(scn, a.observer, not a.no_ftc, sink=sw.add_step,
+                     progress=None if a.quiet else progress)
+    dt = time.perf_counter() - t0
+    if not a.quiet:
+        print(f'sim: {n} steps in {dt:.1f} s ({n / dt:.0f} steps/s) -> {a.out}', flush=True)
+    return 0
+
+
+def run_metadata(scn, observer: str, ftc: bool) -> dict:
+    """MCAP metadata record of a run (identical for the graph and the simulator)."""
+    import hashlib
+    import pathlib
+    text = pathlib.Path(scn.path).read_bytes()
+    return {'scenario': scn.run.name, 'scenario_sha256': hashlib.sha256(text).hexdigest(),
+            'observer': observer, 'ftc': 'on' if ftc else 'off', 'Ts_ns': str(scn.run.Ts_ns),
+            'n_steps': str(scn.run.n_steps)}
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""The drive controller of one control period: FTC (eq. 39-43) + IOLC (eq. 19-30), or open loop.
+
+``DriveController.step`` is the whole computation the controller node performs for sample k;
+the monolithic simulator calls the very same method, which is what makes the two bitwise equal.
+"""
+from __future__ import annotations
+
+import math
+
+from imftc_control.ftc import FaultTolerance, FTCParams
+from imftc_control.iolc import IOLC, IOLCParams
+
+
+class DriveController:
+    """IOLC on the observer's estimate, with the FTC's eq. 43 voltage added and limited.
+
+    The total voltage is limited to the inverter's linear range |u| <= Vdc/sqrt(3) (SVPWM), so the
+    eq. 43 compensation can never ask the plant for a voltage the inverter cannot give.
+    """
+
+    def __init__(self, motor, Ts: float, iolc: IOLCParams, ftc: FTCParams):
+        self.iolc = IOLC(motor, Ts, iolc)
+        self.ftc = FaultTolerance(ftc, Ts, motor.coefficients().g)
+        self.u_max = iolc.Vdc / math.sqrt(3.0)
+
+    def step(self, x_hat, i_pred, y, ref):
+        """x_hat: 5 estimated states at t_k; i_pred: a-priori current; y: raw measured current."""
+        ftc = self.ftc.step(y[0], y[1], i_pred[0], i_pred[1])
+        u_a, u_b = self.iolc.step(x_hat, ref)
+        u_a += ftc.u_ad[0]
+        u_b += ftc.u_ad[1]
+        mag = math.hypot(u_a, u_b)
+        if mag > self.u_max:
+            s = self.u_max / mag
+            u_a *= s
+            u_b *= s
+        return u_a, u_b
+
+    def ftc_values(self):
+        """Values of the /control/ftc message, in contract.FTC.fields order."""
+        f = self.ftc
+        return (f.residual, 1.0 if f.detected else 0.0, f.f_hat[0], f.f_hat[1],
+                f.f_next[0], f.f_next[1], f.d_next[0], f.d_next[1], f.u_ad[0], f.u_ad[1])
+
+
+class OpenLoopSource:
+    """Balanced voltage u = A (cos 2 pi f t, sin 2 pi f t) held over each period (DOL start).
+
+    Same interface as DriveController so the node and the simulator do not branch on it.
+    """
+
+    def __init__(self, amplitude: float, frequency_hz: float, Ts: float):
+        self.A = amplitude
+        self.w = 2.0 * math.pi * frequency_hz
+        self.Ts = Ts
+        self.k = 0
+
+    def step(self, x_hat, i_pred, y, ref):
+        t = self.k * self.Ts
+        self.k += 1
+        return self.A * math.cos(self.w * t), self.A * math.sin(self.w * t)
+
+    def ftc_values(self):
+        return (0.0,) * 10
+
+
+def make_controller(scn, Ts: float, ftc_enabled: bool = True):
+    """The controller a scenario asks for (IOLC+FTC, or the open-loop source)."""
+    if scn.controller_mode == 'open_loop':
+        return OpenLoopSource(scn.open_loop.amplitude, scn.open_loop.frequency_hz, Ts)
+    import dataclasses
+    ftc = dataclasses.replace(scn.ftc, enabled=scn.ftc.enabled and ftc_enabled)
+    return DriveController(scn.drive_model, Ts, scn.iolc, ftc)

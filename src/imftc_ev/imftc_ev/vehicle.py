@@ -1,0 +1,391 @@
+"""Longitudinal electric-vehicle load seen by one traction motor (paper section 2.2, eq. 12-18).
+
+Pure stdlib (``math``); no ROS import. SI units; symbols follow the paper's Table 1.
+
+Structure
+---------
+The paper's vehicle has "independently equipped motors to drive each wheel". We simulate ONE of
+``n_driven`` identical driven corners (each with its own 1 kW motor and gear); all corners get
+the same reference, so they all deliver the same tyre force ``F_L`` and eq. 13 becomes
+
+    M_v dV_v/dt = n_driven F_L - F_r                                   (paper eq. 13, n_driven corners)
+
+``n_driven = 1, load_share = 1`` is the paper's literal single-wheel form (N = vehicle weight).
+
+* Wheel (eq. 12, 14): the wheel is rigidly geared to the motor shaft, ``omega_w = omega / G`` and
+  ``V_w = R_w omega_w``. Eq. 12 ``J_w domega_w/dt = T_m - T_L`` referred to the shaft through a
+  lossless gear (``T_m = G (T_e - J domega/dt - f_v omega)``) gives
+
+      (J + J_w/G^2) domega/dt = T_e - T_L - f_v omega,   T_L = F_L R_w / G.
+
+  So the motor plant (another process) integrates the shaft, ADDS ``shaft_inertia(params)`` =
+  ``J_w/G^2`` to the motor inertia J, and applies the load torque ``T_L`` returned by
+  :meth:`Vehicle.step`. ``T_L`` is the reaction of the tyre force on the shaft (positive when the
+  road pushes back on a driving wheel, i.e. it opposes a positive motor torque).
+* Tyre (eq. 15, 16): ``F_L = mu(lambda) N`` with the Pacejka Magic Formula
+  ``mu = D sin(C atan(B lambda - E (B lambda - atan(B lambda))))`` and N the normal load on the
+  driven wheel, ``N = load_share M_v g cos(alpha)``.
+  The paper's slip ``(V_w - V_v)/V_w`` divides by zero at standstill and, in braking
+  (V_w < V_v), can reach -infinity; we use the standard guarded form
+  ``lambda = (V_w - V_v) / max(|V_w|, |V_v|, v_eps)``: traction and braking are both bounded
+  (|lambda| <= 1 when both speeds have the same sign) and below ``v_eps`` the tyre becomes a
+  linear damper ``F_L ~ B C D N (V_w - V_v)/v_eps`` (a crude stand-in for the tyre relaxation
+  length, which is what really regularises a tyre at standstill).
+* Road load (eq. 17): ``F_r = F_ad + F_ro + F_pr + F_sf``
+  ``F_ad = 0.5 rho Cd A_f V|V|`` (aerodynamic), ``F_ro = C_rr M g cos(alpha) tanh(V/v_eps)``
+  (rolling; tanh is a smooth sign so a vehicle at rest does not chatter), ``F_pr = M g sin(alpha)``
+  (profile/grade force, alpha = atan(grade_percent/100), uphill positive) and ``F_sf = k_sf V``
+  (Stokes/viscous friction). Power eq. 18: ``P_v = V_v F_r``.
+  Known artifact of a slip-based tyre: standing on a grade with the shaft locked, the vehicle
+  creeps at ``|V| ~ v_eps * lambda_hold`` (about 1 mm/s on 5 % with the defaults).
+
+Scaled vehicle (defaults; the paper emulates the vehicle on a bench with a 1 kW, 5 N.m motor)
+------------------------------------------------------------------------------------------
+A 120 kg four-wheel-drive light vehicle (utility-cart / quadricycle class), one motor per wheel:
+``M_v = 120 kg, n_driven = 4, load_share = 0.25`` (30 kg and N = 294.3 N per corner),
+``R_w = 0.25 m, G = 6`` -> effective radius ``r = R_w/G = 0.041667 m/rad``; ``J_w = 0.12 kg m^2``
+(4-5 kg wheel, mass near the rim), ``Cd = 0.4, A_f = 0.8 m^2, rho = 1.2, C_rr = 0.015,
+k_sf = 1.0 N s/m``, flat road. Budget for the scenario (motor speed ramps <= 40 rad/s^2, up to
+140 rad/s):
+
+* vehicle inertia referred to one shaft: (M_v/n) r^2 = 30 * 0.041667^2 = 0.05208 kg m^2
+  (15 x the motor's J = 0.0035); wheel inertia J_w/G^2 = 0.12/36 = 0.00333 kg m^2.
+* top speed V = 140 r = 5.83 m/s (21 km/h); acceleration a = 40 r = 1.667 m/s^2.
+* accelerating tyre force per corner (M_v/n) a = 50.0 N -> 50.0 r = 2.083 N.m.
+* road load at 5.83 m/s: F_ad = 0.5*1.2*0.4*0.8*5.83^2 = 6.53 N, F_ro = 0.015*120*9.81 = 17.66 N,
+  F_sf = 5.83 N -> F_r = 30.0 N, per corner 7.51 N -> 0.313 N.m (44 W per motor at 140 rad/s).
+* peak load torque at the end of the 0 -> 140 rad/s ramp: T_L = 2.083 + 0.313 = 2.40 N.m (< 4);
+  the motor also accelerates J + J_w/G^2 = 0.00683 kg m^2: + 0.27 N.m -> T_e ~ 2.7 N.m (< 5 N.m).
+  Braking 140 -> 80 rad/s at 40 rad/s^2: T_L ~ -2.08 + 0.31 = -1.77 N.m (regenerative).
+* tyre use: mu = 57.5/294.3 = 0.195 at the peak -> slip ~ 1.1 %, far below the Magic-Formula peak
+  (lambda ~ 0.18 for B=10, C=1.9, E=0.97): no wheel spin in the scenario.
+
+Numerics
+--------
+Slip stiffness: d(dV_v/dt)/dV_v ~ -n N B C D/(M_v max(|V|, v_eps)) = -(n load_share) g cos(alpha) BCD
+/ max(|V|, v_eps) = -186/max(|V|, v_eps) 1/s, i.e. -373 1/s at standstill with v_eps = 0.5 m/s
+and -18600 1/s if v_eps = 0.01 m/s. ``step`` therefore advances V_v with ``n_sub`` linearly implicit
+(Rosenbrock-) Euler sub-steps ``V += h f / (1 + h max(0, -df/dV))`` with the analytic Jacobian:
+L-stable for the dissipative part, so any Ts is stable (tested for Ts = 500 us at v_eps = 0.01),
+first order accurate; the non-dissipative part (df/dV > 0 beyond the tyre peak) is physical
+wheel-spin and is integrated explicitly.
+
+Cross-process coupling (for whoever integrates the shaft): T_L is held over [t_k, t_k + Ts]
+while the shaft moves, which is an explicit coupling with per-sample loop gain
+``coupling_gain = Ts (dT_L/domega) / J_total``, ``dT_L/domega = r^2 N B C D / max(|V|, v_eps)``;
+stable if < 2, monotone if < 1. With the defaults (J_total = 0.00683, v_eps = 0.5 m/s) the
+standstill worst case is 0.28 / 0.57 / 1.42 for Ts = 100 / 200 / 500 us, so v_eps = 0.5 m/s is
+chosen to keep the coupled loop stable up to Ts = 500 us. A plant can make the coupling
+semi-implicit by applying ``T_L + dTL_domega (omega - omega_k)`` inside its sub-steps.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+__all__ = ['VehicleParams', 'Vehicle', 'shaft_inertia', 'magic_formula', 'magic_formula_slope',
+           'slip_ratio', 'road_load', 'coupling_gain']
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """EV parameters (paper Table 1 symbols; values: scaled vehicle, see module docstring).
+
+    ``grade_percent`` is the road grade in PERCENT (rise/run * 100; uphill positive),
+    alpha = atan(grade_percent/100). ``G`` is the gear ratio: motor speed = G * wheel speed.
+    ``n_driven`` identical driven corners share the traction; ``load_share`` is the fraction of
+    the vehicle weight carried by each driven wheel (N = load_share M_v g cos(alpha)).
+    ``D = 0`` is allowed (frictionless surface, mu = 0; used for coast-down tests).
+    """
+
+    M_v: float = 120.0           # vehicle mass (kg)
+    R_w: float = 0.25            # wheel radius (m)
+    J_w: float = 0.12            # wheel inertia (kg m^2), referred to the shaft as J_w/G^2
+    G: float = 6.0               # gear ratio: omega_motor = G * omega_w
+    rho: float = 1.2             # air density (kg/m^3)
+    Cd: float = 0.4              # drag coefficient (-)
+    A_f: float = 0.8             # frontal area (m^2)
+    C_rr: float = 0.015          # rolling-resistance coefficient (-)
+    grade_percent: float = 0.0   # road grade (%), uphill positive
+    k_sf: float = 1.0            # Stokes (viscous) friction coefficient (N s/m)
+    g: float = 9.81              # gravity (m/s^2)
+    B: float = 10.0              # Magic Formula stiffness factor (dry asphalt)
+    C: float = 1.9               # Magic Formula shape factor
+    D: float = 1.0               # Magic Formula peak factor (peak friction coefficient)
+    E: float = 0.97              # Magic Formula curvature factor
+    n_driven: int = 4            # identical driven corners (one motor each)
+    load_share: float = 0.25     # fraction of the weight on each driven wheel
+    v_eps: float = 0.5           # slip / rolling-sign guard speed (m/s), see module docstring
+
+    def validate(self, prefix: str = 'vehicle') -> None:
+        """Raise ValueError('vehicle.<key>: reason') for impossible values. Not in the paper."""
+        def num(key):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f'{prefix}.{key}: must be a finite number, got {v!r}')
+            return v
+
+        for key in ('M_v', 'R_w', 'G', 'g', 'B', 'C', 'v_eps'):
+            if not num(key) > 0:
+                raise ValueError(f'{prefix}.{key}: must be > 0, got {getattr(self, key)!r}')
+        for key in ('J_w', 'rho', 'Cd', 'A_f', 'C_rr', 'k_sf', 'D'):
+            if not num(key) >= 0:
+                raise ValueError(f'{prefix}.{key}: must be >= 0, got {getattr(self, key)!r}')
+        if num('C') > 2.0:
+            raise ValueError(f'{prefix}.C: Magic Formula shape factor must be in (0, 2] so the '
+                             f'force keeps its sign beyond the peak, got {self.C!r}')
+        if num('E') > 1.0:
+            raise ValueError(f'{prefix}.E: Magic Formula curvature factor must be <= 1, '
+                             f'got {self.E!r}')
+        if abs(num('grade_percent')) > 100.0:
+            raise ValueError(f'{prefix}.grade_percent: |grade| must be <= 100 % (45 deg), '
+                             f'got {self.grade_percent!r}')
+        if isinstance(self.n_driven, bool) or not isinstance(self.n_driven, int) \
+                or self.n_driven < 1:
+            raise ValueError(f'{prefix}.n_driven: must be an integer >= 1, got {self.n_driven!r}')
+        if not (0.0 < num('load_share') <= 1.0):
+            raise ValueError(f'{prefix}.load_share: must be in (0, 1], got {self.load_share!r}')
+        if self.n_driven * self.load_share > 1.0 + 1e-9:
+            raise ValueError(f'{prefix}.load_share: n_driven * load_share must be <= 1 (the '
+                             f'driven wheels cannot carry more than the vehicle weight), got '
+                             f'{self.n_driven} * {self.load_share} = '
+                             f'{self.n_driven * self.load_share:.6g}')
+
+    @classmethod
+    def from_dict(cls, d: dict, prefix: str = 'vehicle') -> 'VehicleParams':
+        """Build from a config mapping (unknown keys rejected), then validate. Not in the paper."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        for key in d:
+            if key not in names:
+                raise ValueError(f'{prefix}.{key}: unknown parameter')
+        p = cls(**d)
+        p.validate(prefix)
+        return p
+
+    @property
+    def grade_rad(self) -> float:
+        """Road inclination alpha = atan(grade_percent/100) (rad). Not in the paper (eq. 17 F_pr)."""
+        return math.atan(self.grade_percent / 100.0)
+
+    @property
+    def normal_load(self) -> float:
+        """N on one driven wheel: load_share M_v g cos(alpha) (N). Paper eq. 15 / Table 1 'N'."""
+        return self.load_share * self.M_v * self.g * math.cos(self.grade_rad)
+
+
+def shaft_inertia(params: VehicleParams) -> float:
+    """Wheel inertia referred to the motor shaft, J_w / G^2 (kg m^2).
+
+    Paper eq. 12 referred through the gear (module docstring). The motor plant must ADD this to
+    the motor inertia J; it is not part of the load torque returned by ``Vehicle.step``.
+    """
+    return params.J_w / (params.G * params.G)
+
+
+def magic_formula(lam: float, B: float = 10.0, C: float = 1.9, D: float = 1.0,
+                  E: float = 0.97) -> float:
+    """Pacejka Magic Formula mu(lambda) = D sin(C atan(B lam - E (B lam - atan(B lam)))).
+
+    The paper (eq. 15, ref. [21]) uses the Magic Formula for mu(lambda) without writing it.
+    """
+    x = B * lam
+    return D * math.sin(C * math.atan(x - E * (x - math.atan(x))))
+
+
+def magic_formula_slope(lam: float, B: float = 10.0, C: float = 1.9, D: float = 1.0,
+                        E: float = 0.97) -> float:
+    """d mu / d lambda of :func:`magic_formula` (analytic; B C D at lambda = 0). Not in the paper."""
+    x = B * lam
+    phi = x - E * (x - math.atan(x))
+    dphi = B * (1.0 - E) + E * B / (1.0 + x * x)
+    return D * math.cos(C * math.atan(phi)) * C / (1.0 + phi * phi) * dphi
+
+
+def slip_ratio(V_w: float, V_v: float, v_eps: float) -> float:
+    """Guarded slip ratio (V_w - V_v)/max(|V_w|, |V_v|, v_eps). Paper eq. 16 with a guard."""
+    den = max(abs(V_w), abs(V_v), v_eps)
+    return (V_w - V_v) / den
+
+
+def road_load(params: VehicleParams, V_v: float):
+    """Road-load components (F_ad, F_ro, F_pr, F_sf) in N for the whole vehicle. Paper eq. 17."""
+    a = params.grade_rad
+    Mg = params.M_v * params.g
+    F_ad = 0.5 * params.rho * params.Cd * params.A_f * V_v * abs(V_v)
+    F_ro = params.C_rr * Mg * math.cos(a) * math.tanh(V_v / params.v_eps)
+    F_pr = Mg * math.sin(a)
+    F_sf = params.k_sf * V_v
+    return F_ad, F_ro, F_pr, F_sf
+
+
+def coupling_gain(params: VehicleParams, J_total: float, Ts: float, V: float = 0.0) -> float:
+    """Per-sample gain Ts (dT_L/domega)/J_total of the explicit (ZOH) shaft-tyre coupling.
+
+    dT_L/domega = (R_w/G)^2 N B C D / max(|V|, v_eps) at small slip; the held-torque coupling
+    between the shaft integrator and this model is stable if the gain is < 2 and free of
+    sample-rate oscillation if < 1 (worst case at standstill, V = 0). Not in the paper.
+    """
+    r = params.R_w / params.G
+    K = r * r * params.normal_load * params.B * params.C * params.D / max(abs(V), params.v_eps)
+    return Ts * K / J_total
+
+
+class Vehicle:
+    """Stateful vehicle load for one motor (paper eq. 12-18; structure in the module docstring).
+
+    ``step(omega, Ts)`` evaluates the tyre force with the state at t_k (shaft speed omega at t_k,
+    vehicle speed V_v(t_k)), returns T_L for [t_k, t_k + Ts] and then advances V_v to t_k + Ts
+    with the wheel speed held (zero-order hold, like T_L on the plant side).
+
+    After ``step``: ``V_v`` is the advanced state V_v(t_k + Ts); every other output (``V_w``,
+    ``omega_w``, ``slip``, ``mu``, ``F_L``, ``F_r``, ``F_ad``, ``F_ro``, ``F_pr``, ``F_sf``,
+    ``P_v``, ``T_L``, ``dTL_domega``, ``V_v_k``) belongs to the sample instant t_k that produced
+    the returned T_L. ``F_L`` is per driven wheel; ``F_r`` and its parts and ``P_v = V_v F_r``
+    (eq. 18) are for the whole vehicle.
+    """
+
+    __slots__ = ('params', 'n_sub', 'V_v', 'V_v_k', 'V_w', 'omega_w', 'slip', 'mu', 'F_L',
+                 'F_r', 'F_ad', 'F_ro', 'F_pr', 'F_sf', 'P_v', 'T_L', 'dTL_domega',
+                 '_inv_G', '_R_w', '_r', '_N', '_nN', '_inv_M', '_c_ad', '_F_ro0', '_k_sf',
+                 '_v_eps', '_B', '_C', '_D', '_E', '_V0')
+
+    def __init__(self, params: VehicleParams, n_sub: int = 1, V0: float = 0.0):
+        params.validate()
+        if isinstance(n_sub, bool) or not isinstance(n_sub, int) or n_sub < 1:
+            raise ValueError(f'vehicle.n_sub: must be an integer >= 1, got {n_sub!r}')
+        if not math.isfinite(V0):
+            raise ValueError(f'vehicle.V0: must be finite, got {V0!r}')
+        self.params = params
+        self.n_sub = n_sub
+        a = params.grade_rad
+        Mg = params.M_v * params.g
+        self._inv_G = 1.0 / params.G
+        self._R_w = params.R_w
+        self._r = params.R_w / params.G
+        self._N = params.normal_load
+        self._nN = params.n_driven * self._N
+        self._inv_M = 1.0 / params.M_v
+        self._c_ad = 0.5 * params.rho * params.Cd * params.A_f
+        self._F_ro0 = params.C_rr * Mg * math.cos(a)
+        self.F_pr = Mg * math.sin(a)
+        self._k_sf = params.k_sf
+        self._v_eps = params.v_eps
+        self._B, self._C, self._D, self._E = params.B, params.C, params.D, params.E
+        self._V0 = float(V0)
+        self.reset()
+
+    def reset(self, V0: float | None = None) -> None:
+        """Back to the initial vehicle speed (or V0) with all outputs re-evaluated at omega = V_v/r."""
+        if V0 is not None:
+            self._V0 = float(V0)
+        self.V_v = self._V0
+        self._evaluate(self._V0 / self._r)
+
+    def _evaluate(self, omega: float) -> None:
+        """Outputs at the current state without advancing (used by reset)."""
+        V = self.V_v
+        self.V_v_k = V
+        self.omega_w = omega * self._inv_G
+        self.V_w = self._R_w * self.omega_w
+        self.slip = slip_ratio(self.V_w, V, self._v_eps)
+        self.mu = magic_formula(self.slip, self._B, self._C, self._D, self._E)
+        self.F_L = self.mu * self._N
+        self.T_L = self.F_L * self._r
+        self.F_ad = self._c_ad * V * abs(V)
+        self.F_ro = self._F_ro0 * math.tanh(V / self._v_eps)
+        self.F_sf = self._k_sf * V
+        self.F_r = self.F_ad + self.F_ro + self.F_pr + self.F_sf
+        self.P_v = V * self.F_r
+        den = max(abs(self.V_w), abs(V), self._v_eps)
+        self.dTL_domega = (self._r * self._r * self._N
+                           * magic_formula_slope(self.slip, self._B, self._C, self._D, self._E)
+                           / den)
+
+    def step(self, omega: float, Ts: float) -> float:
+        """Return T_L = F_L R_w / G (N.m) for [t_k, t_k+Ts] and advance V_v by Ts.
+
+        Paper eq. 13-17 (tyre force eq. 15-16 at t_k, vehicle eq. 13 integrated with linearly
+        implicit Euler sub-steps, see module docstring); T_L is the tyre-force reaction at the
+        motor shaft (eq. 12 referred through the gear).
+        """
+        atan = math.atan
+        tanh = math.tanh
+        B, C, D, E = self._B, self._C, self._D, self._E
+        v_eps = self._v_eps
+        N = self._N
+        c_ad = self._c_ad
+        F_ro0 = self._F_ro0
+        k_sf = self._k_sf
+        F_pr = self.F_pr
+        omega_w = omega * self._inv_G
+        V_w = self._R_w * omega_w
+        aW = V_w if V_w >= 0.0 else -V_w
+        V = self.V_v
+        h = Ts / self.n_sub
+        nN_M = self._nN * self._inv_M
+        inv_M = self._inv_M
+        for k in range(self.n_sub):
+            aV = V if V >= 0.0 else -V
+            # guarded slip (eq. 16) and d lambda / d V_v
+            if aW >= aV:
+                if aW > v_eps:
+                    den = aW
+                    lam = (V_w - V) / den
+                    dlam = -1.0 / den
+                else:
+                    den = v_eps
+                    lam = (V_w - V) / den
+                    dlam = -1.0 / den
+            elif aV > v_eps:
+                den = aV
+                lam = (V_w - V) / den
+                dlam = -(1.0 + lam) / den if V > 0.0 else -(1.0 - lam) / den
+            else:
+                den = v_eps
+                lam = (V_w - V) / den
+                dlam = -1.0 / den
+            # Magic Formula (eq. 15) and its slope
+            x = B * lam
+            phi = x - E * (x - atan(x))
+            ang = C * atan(phi)
+            mu = D * math.sin(ang)
+            dmu = D * math.cos(ang) * C / (1.0 + phi * phi) * (B * (1.0 - E) + E * B / (1.0 + x * x))
+            # road load (eq. 17)
+            th = tanh(V / v_eps)
+            F_ad = c_ad * V * aV
+            F_ro = F_ro0 * th
+            F_sf = k_sf * V
+            F_r = F_ad + F_ro + F_pr + F_sf
+            if k == 0:
+                self.V_v_k = V
+                self.omega_w = omega_w
+                self.V_w = V_w
+                self.slip = lam
+                self.mu = mu
+                F_L = mu * N
+                self.F_L = F_L
+                self.F_ad = F_ad
+                self.F_ro = F_ro
+                self.F_sf = F_sf
+                self.F_r = F_r
+                self.P_v = V * F_r
+                T_L = F_L * self._r
+                self.T_L = T_L
+                # d lambda / d V_w, for the optional semi-implicit shaft coupling
+                if aW > aV and aW > v_eps:
+                    dlw = (1.0 - lam) / den if V_w > 0.0 else (1.0 + lam) / den
+                else:
+                    dlw = 1.0 / den
+                r = self._r
+                self.dTL_domega = r * r * N * dmu * dlw
+            # eq. 13: M dV/dt = n F_L - F_r ; linearly implicit Euler on the dissipative part
+            f = nN_M * mu - F_r * inv_M
+            dfdV = nN_M * dmu * dlam - (2.0 * c_ad * aV + F_ro0 * (1.0 - th * th) / v_eps
+                                        + k_sf) * inv_M
+            if dfdV < 0.0:
+                V += h * f / (1.0 - h * dfdV)
+            else:
+                V += h * f
+        self.V_v = V
+        return T_L

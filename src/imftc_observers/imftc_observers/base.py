@@ -1,0 +1,181 @@
+"""The one observer interface (paper section 4) and the factory that builds LO or EKF.
+
+Both observers (adaptive Luenberger, paper eq. 31-34, :mod:`.luenberger`; extended Kalman
+filter, paper eq. 35-38, :mod:`.ekf`) estimate
+
+    ``x_hat = [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]``
+
+(``omega`` MECHANICAL rad/s, as everywhere in the project) from the measured stator current and
+the applied stator voltage, with the NOMINAL motor parameters (they do not know the plant's
+Rs/Rr change of paper section 6). The rest of the code only uses this interface, so it never
+needs to ask which observer it holds.
+
+Timing contract of :meth:`Observer.step` (one call per control sample k, Ts apart):
+
+* the posterior ``x_hat`` at t_{k-1} is propagated through the discretised model over
+  [t_{k-1}, t_k] with the voltage ``u`` held (the voltage the inverter applied over that period)
+  and the known current-dynamics disturbance ``d`` (A/s, the FTC's estimate of the eq. 1 fault
+  f_s, so that the model matches the plant when the controller compensates f_s with eq. 43);
+* ``i_pred`` is the a-priori current of that prediction, ``innovation = y_k - i_pred`` (the
+  output error z_y of eq. 39/42 that the FTC residual is built on);
+* the measurement ``y_k`` (already corrected by the caller for an estimated sensor fault)
+  then corrects the prediction; ``x_hat`` becomes the posterior at t_k.
+
+Discretisation (shared by both observers, not in the paper, which only writes the
+continuous-time eq. 31 and the abstract map g of eq. 35): over one period the observer model is
+LINEAR in z = (i_s, phi_r) because omega is held (the LO's omega_hat is a parameter of A; the
+EKF's omega is a random-walk state, constant in the prediction). In complex notation
+(i = i_s_alpha + j i_s_beta, phi = phi_r_alpha + j phi_r_beta, w_e = p*omega, paper eq. 2, 5):
+
+    di/dt   = a1 i - a3 beta phi + g u + d,     beta = a5 + j w_e   (a2 = -a3 a5)
+    dphi/dt = a4 i + beta phi
+
+so z' = A z + b with a constant complex 2x2 matrix A and a constant input b = [g u + d, 0].
+One period is advanced with the 4th-order Taylor polynomial of the exact solution,
+
+    z_k = z_{k-1} + Ts (I + Ts A/2 + Ts^2 A^2/6 + Ts^3 A^3/24) (A z_{k-1} + b),
+
+which for a linear system with held inputs is *identical* to one classical RK4 step; it is
+evaluated in Horner form with Python complex scalars (4 products A*v, no allocation).
+Why not forward Euler: the rotation term w_e*Ts is about 0.063 rad per step at 50 Hz and
+Ts = 200 us, and Euler's amplitude growth per step for a rotation (~(w_e Ts)^2/2 = 2e-3) is
+comparable to the rotor-flux decay Ts/Tr = 2.4e-3, so the open-loop flux model is biased by
+about 12 % (measured); Heun/RK2 still gives 0.24 %, RK4 gives 5e-7 (tests/unit/test_observers.py
+checks < 0.5 % over 0.2 s at 311 V / 50 Hz).
+"""
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+from typing import Any, List, Mapping, Optional, Sequence, Tuple
+
+ESTIMATE_NAMES = ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
+N_ESTIMATE = 5
+OBSERVER_NAMES = ('lo', 'ekf')
+
+
+class Observer(abc.ABC):
+    """Common interface of the adaptive Luenberger observer and the EKF (paper section 4).
+
+    Public attributes (read-only for callers; replaced, never mutated in place, every step, so a
+    caller may keep a reference to the previous list/tuple):
+
+    * ``name``: ``'lo'`` or ``'ekf'``.
+    * ``x_hat``: posterior ``[i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]`` at t_k.
+    * ``i_pred``: a-priori predicted stator current at t_k (from the posterior at t_{k-1}).
+    * ``innovation``: ``y_k - i_pred`` (what the FTC residual, paper eq. 39, is built on).
+    * ``Ts``: sample period (s); ``k``: number of ``step`` calls since construction/reset.
+    """
+
+    name: str = ''
+    x_hat: List[float]
+    i_pred: Tuple[float, float]
+    innovation: Tuple[float, float]
+
+    @abc.abstractmethod
+    def step(self, y_alpha: float, y_beta: float, u_alpha: float, u_beta: float,
+             d_alpha: float = 0.0, d_beta: float = 0.0) -> None:
+        """Advance one sample: predict over [t_{k-1}, t_k] with u, d held, then correct with y_k.
+
+        y: measured stator current at t_k (A), already corrected for an estimated sensor fault.
+        u: stator voltage applied (held) over [t_{k-1}, t_k] (V).
+        d: known additive disturbance of di_s/dt over [t_{k-1}, t_k] (A/s), the FTC's
+           estimate of the eq. 1 fault f_s.
+        """
+
+    @abc.abstractmethod
+    def reset(self, x_hat: Sequence[float]) -> None:
+        """Restart from the given estimate (bumpless observer swap); see the subclasses."""
+
+    # -- conveniences shared by both observers (not part of the paper) -------------------
+    @property
+    def omega_hat(self) -> float:
+        """Estimated mechanical speed (rad/s)."""
+        return self.x_hat[4]
+
+    @property
+    def flux_hat(self) -> float:
+        """Estimated rotor-flux magnitude |phi_r| (Wb)."""
+        return math.hypot(self.x_hat[2], self.x_hat[3])
+
+
+def check_state(x_hat: Sequence[float], who: str) -> List[float]:
+    """Validate a 5-element estimate; return it as a list of floats (ValueError otherwise)."""
+    try:
+        vals = [float(v) for v in x_hat]
+    except (TypeError, ValueError):
+        raise ValueError(f'{who}.x_hat: must be a sequence of 5 numbers, got {x_hat!r}') from None
+    if len(vals) != N_ESTIMATE:
+        raise ValueError(f'{who}.x_hat: must have 5 elements {ESTIMATE_NAMES}, got {len(vals)}')
+    for name, v in zip(ESTIMATE_NAMES, vals):
+        if not math.isfinite(v):
+            raise ValueError(f'{who}.x_hat: {name} must be finite, got {v!r}')
+    return vals
+
+
+def check_Ts(Ts: float) -> float:
+    """Validate the sample period."""
+    if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
+        raise ValueError(f'observer.Ts: must be a finite number > 0, got {Ts!r}')
+    return float(Ts)
+
+
+def params_from_mapping(cls, cfg: Mapping[str, Any], prefix: str):
+    """Build the frozen params dataclass ``cls`` from a mapping; unknown keys are rejected."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in cfg:
+        if key not in names:
+            raise ValueError(f'{prefix}.{key}: unknown key (expected one of {sorted(names)})')
+    kwargs = {}
+    for key, val in cfg.items():
+        if isinstance(val, list):
+            val = tuple(val)
+        kwargs[key] = val
+    p = cls(**kwargs)
+    p.validate()
+    return p
+
+
+def _select_config(name: str, config: Any, params_cls):
+    """Resolve the observer's own parameters from the accepted config shapes.
+
+    Accepted: ``None`` (defaults); an instance of the observer's params dataclass; a mapping or
+    object holding a sub-config under the observer's name (``{'lo': {...}, 'ekf': {...}}``, or
+    an object with ``.lo`` / ``.ekf``); or a flat mapping of that observer's keys.
+    """
+    prefix = f'observer.{name}'
+    if config is None:
+        p = params_cls()
+        p.validate()
+        return p
+    if isinstance(config, params_cls):
+        config.validate()
+        return config
+    if isinstance(config, Mapping):
+        if name in config:
+            return _select_config(name, config[name], params_cls)
+        if any(k in config for k in OBSERVER_NAMES):   # e.g. {'ekf': {...}} asked for 'lo'
+            return _select_config(name, None, params_cls)
+        return params_from_mapping(params_cls, config, prefix)
+    if dataclasses.is_dataclass(config) and hasattr(config, name):
+        return _select_config(name, getattr(config, name), params_cls)
+    raise ValueError(f'{prefix}: config must be None, a mapping or {params_cls.__name__}, '
+                     f'got {type(config).__name__}')
+
+
+def make_observer(name: str, motor, Ts: float, config: Any = None,
+                  x0: Optional[Sequence[float]] = None) -> Observer:
+    """Build the observer called ``name`` ('lo' or 'ekf') on the NOMINAL ``motor`` parameters.
+
+    ``config``: see :func:`_select_config`. ``x0``: optional initial estimate (default zeros).
+    Raises ``ValueError("observer: unknown observer 'xyz' (expected 'lo' or 'ekf')")``.
+    Not in the paper (software structure).
+    """
+    if name == 'lo':
+        from .luenberger import LOParams, LuenbergerObserver
+        return LuenbergerObserver(motor, Ts, _select_config('lo', config, LOParams), x0=x0)
+    if name == 'ekf':
+        from .ekf import EKFParams, ExtendedKalmanFilter
+        return ExtendedKalmanFilter(motor, Ts, _select_config('ekf', config, EKFParams), x0=x0)
+    raise ValueError(f"observer: unknown observer '{name}' (expected 'lo' or 'ekf')")

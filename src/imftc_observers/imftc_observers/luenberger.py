@@ -1,0 +1,264 @@
+"""Adaptive (speed-estimating) Luenberger observer, paper section 4.1, eq. 31-34.
+
+Observer (paper eq. 31), full order on z = [i_s, phi_r], NOMINAL parameters::
+
+    dz_hat/dt = A(omega_hat) z_hat + B u + gamma d + K_L (i_s - i_s_hat)
+
+In complex notation (i = i_s_alpha + j i_s_beta, phi = phi_r_alpha + j phi_r_beta,
+w_e = p*omega_hat is the ELECTRICAL speed, p pole pairs; paper eq. 2 written with omega means
+w_e), using a2 = -a3*a5::
+
+    A = [[a1, -a3*beta],        beta = a5 + j*w_e,  a5 = -1/Tr
+         [a4,  beta   ]]
+
+Gain (paper eq. 32-33), derivation -- Kubota-style pole placement
+------------------------------------------------------------------
+Sign convention: error e = i_s - i_s_hat (measured minus estimated), correction ``+K_L e``.
+The gain is a pair of complex numbers k_i, k_phi acting on the complex current error
+(correction of i: k_i*e, of phi: k_phi*e). In real form, with k_i = K1 + j K2 and
+k_phi = K3 + j K4::
+
+    K_L = [[K1, K2, K3, K4],
+           [-K2, K1, -K4, K3]]^T        (rows i_a, i_b, phi_a, phi_b; columns e_a, e_b)
+
+i.e. the rotation-invariant structure (each 2x2 block [[x, -y], [y, x]]). The characteristic
+polynomial of A is ``s^2 - (a1 + beta) s + beta (a1 + a3 a4)`` and that of A - K_L C is
+``s^2 - (a1 - k_i + beta) s + beta (a1 - k_i + a3 a4 - a3 k_phi)``. Asking for the roots to be
+k times the motor roots (polynomial ``s^2 - k (a1+beta) s + k^2 beta (a1 + a3 a4)``) gives::
+
+    k_i   = (1 - k) (a1 + beta)
+    k_phi = ((1 - k^2)(a1 + a3 a4) - k_i) / a3,         with a1 + a3 a4 = -Rs/(sigma Ls)
+
+so, writing D = Rs/(sigma Ls) + (1 - sigma)/(sigma Tr) + 1/Tr = -(a1 + a5)::
+
+    K1 = (k - 1) D                      K2 = -(k - 1) w_e
+    K3 = ((k^2 - 1) Rs/(sigma Ls) - K1) / a3        K4 = (k - 1) w_e / a3
+
+Deviations from the printed eq. 32-33 (garbled): the printed second column
+[K2, -K1, K4, -K3] is not rotation invariant (it is a reflection); it must be
+[-K2, K1, -K4, K3]. The printed K1 bracket has 1/(sigma Ls) where Rs/(sigma Ls) belongs, and
+K3 carries the wrong signs/brackets for this error convention. The eigenvalue placement
+eig(A - K_L C) = k eig(A) is verified at several speeds in tests/unit/test_observers.py.
+k = 1 gives K_L = 0 (open-loop model).
+
+Speed adaptation (paper eq. 34), derivation -- Lyapunov
+-------------------------------------------------------
+With the error eps_z = z - z_hat and dw = w_e - w_e_hat (true speed constant over the
+adaptation transient), the error dynamics are
+``d eps_z/dt = (A(w_e) - K_L C) eps_z + j dw [-a3 phi_hat; phi_hat]``. With
+``V = eps_z^H eps_z + dw^2 / lambda``::
+
+    dV/dt = eps_z^H ((A-K_L C) + (A-K_L C)^H) eps_z
+            + 2 dw [a3 (e_ia phi_hat_b - e_ib phi_hat_a) - (z1 phi_hat_b - z2 phi_hat_a)]
+            - 2 dw (d w_e_hat/dt) / lambda
+
+(e_i = i_s - i_s_hat, z = phi_r - phi_hat_r). The cross term vanishes with
+``d w_e_hat/dt = lambda [a3 (e_ia phi_hat_b - e_ib phi_hat_a) - (z1 phi_hat_b - z2 phi_hat_a)]``.
+The rotor-flux error z is not measurable; as in the standard (Kubota) adaptive observer it is
+dropped, leaving the stator-current error. With a proportional term for speed of response and
+the factor a3 lambda / p (electrical -> mechanical) absorbed in the gains::
+
+    eps    = e_ia * phi_hat_rb - e_ib * phi_hat_ra              (A.Wb)
+    omega_hat = Kp * eps + Ki * integral(eps dt)                (MECHANICAL rad/s, Kp, Ki > 0)
+
+Deviation from the paper: eq. 34 uses the unmeasurable flux error (z1 phi_b - z2 phi_a); note
+that the Lyapunov derivation puts a MINUS sign on that term (if the true flux leads the estimate
+because omega_hat is too low, z1 phi_b - z2 phi_a < 0), so eq. 34 as printed, with positive
+Kp, Ki, would drive omega_hat the wrong way. We use the current error (positive sign), which is
+the standard practice.
+
+Discretisation (not in the paper): each step the model is propagated over [t_{k-1}, t_k] with
+omega_hat, u and d held, with the RK4-equivalent 4th-order Taylor map (see :mod:`.base`); the
+prediction is then corrected with the measurement at t_k::
+
+    z_pred  = Phi(omega_hat_{k-1}) z_{k-1} + Gamma (g u + d)          (K_L = 0 inside the step)
+    e_k     = y_k - i_pred
+    z_k     = z_pred + Ts K_L(omega_hat_{k-1}) e_k
+    omega_hat_k = Kp eps_k + I_k,   I_k = I_{k-1} + Ki Ts eps_k,   eps_k from e_k and phi_pred
+
+The error dynamics are then (I - Ts K_L C) Phi = I + Ts (A - K_L C) + O(Ts^2): the continuous
+poles k*lambda(A) map to exp(k lambda Ts) up to O((k lambda Ts)^2) (|k lambda Ts| < 0.1 at
+157 rad/s and Ts = 200 us; checked in the tests). omega_hat and the integrator are clamped to
++-omega_max (anti-windup; not in the paper).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+from .base import Observer, check_state, check_Ts
+
+__all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
+
+
+@dataclass(frozen=True)
+class LOParams:
+    """Luenberger-observer configuration (``observer.lo.*``).
+
+    k: observer poles = k x motor poles (eq. 33). k = 1.5 speeds the slow (rotor) pole up by
+       1.5 while keeping the gains (hence the measurement-noise gain) moderate.
+    Kp, Ki: speed-adaptation PI gains on eps = e_ia phi_b - e_ib phi_a, giving MECHANICAL
+       omega_hat in rad/s (units rad/s/(A.Wb) and rad/s^2/(A.Wb)). Tuned for the nominal
+       1 kW machine: speed error < 1 % ~60 ms after a 30 rad/s initial error with zero initial
+       flux, load steps of 5 N.m ridden through with a transient error ~1 % (tests).
+    omega_max: clamp of omega_hat and of the integral state (rad/s, mechanical).
+    """
+
+    k: float = 1.5
+    Kp: float = 40.0
+    Ki: float = 20000.0
+    omega_max: float = 2000.0
+
+    def validate(self, prefix: str = 'observer.lo') -> None:
+        """Raise ValueError('observer.lo.<key>: reason')."""
+        def num(key):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f'{prefix}.{key}: must be a finite number, got {v!r}')
+            return v
+        if num('k') <= 0:
+            raise ValueError(f'{prefix}.k: pole multiplier must be > 0 (>= 1 for a faster '
+                             f'observer than the motor), got {self.k!r}')
+        if num('Kp') < 0:
+            raise ValueError(f'{prefix}.Kp: must be >= 0, got {self.Kp!r}')
+        if num('Ki') < 0:
+            raise ValueError(f'{prefix}.Ki: must be >= 0, got {self.Ki!r}')
+        if num('omega_max') <= 0:
+            raise ValueError(f'{prefix}.omega_max: must be > 0, got {self.omega_max!r}')
+
+
+def lo_gains(c, k: float, omega: float):
+    """Complex LO gains (k_i, k_phi) at MECHANICAL speed omega (paper eq. 33, corrected).
+
+    Real gain matrix: K_L = [[Re k_i, -Im k_i], [Im k_i, Re k_i], [Re k_phi, -Im k_phi],
+    [Im k_phi, Re k_phi]] (rows i_a, i_b, phi_a, phi_b; columns e_a, e_b).
+    """
+    beta = complex(c.a5, c.p * omega)
+    k_i = (1.0 - k) * (c.a1 + beta)
+    k_phi = ((1.0 - k * k) * (c.a1 + c.a3 * c.a4) - k_i) / c.a3
+    return k_i, k_phi
+
+
+class LuenbergerObserver(Observer):
+    """Adaptive Luenberger observer (paper eq. 31-34; corrections documented in the module)."""
+
+    name = 'lo'
+
+    def __init__(self, motor, Ts: float, params: Optional[LOParams] = None,
+                 x0: Optional[Sequence[float]] = None):
+        motor.validate()
+        self.params = LOParams() if params is None else params
+        self.params.validate()
+        self.motor = motor
+        self.Ts = check_Ts(Ts)
+        c = motor.coefficients()          # NOMINAL parameters
+        self.coeffs = c
+        p = self.params
+        # constants of the hot path
+        self._a1 = c.a1
+        self._a3 = c.a3
+        self._a4 = c.a4
+        self._a5 = c.a5
+        self._g = c.g
+        self._pp = float(c.p)
+        self._h = self.Ts
+        self._h2 = self.Ts / 2.0
+        self._h3 = self.Ts / 3.0
+        self._h4 = self.Ts / 4.0
+        one_k = 1.0 - p.k
+        self._ki_re = one_k * (c.a1 + c.a5) * self.Ts        # Ts * Re(k_i)
+        self._ki_im = one_k * self.Ts                        # Ts * Im(k_i) / w_e
+        self._kphi_c = ((1.0 - p.k * p.k) * (c.a1 + c.a3 * c.a4)) / c.a3 * self.Ts
+        self._inv_a3 = 1.0 / c.a3
+        self._Kp = float(p.Kp)
+        self._KiTs = float(p.Ki) * self.Ts
+        self._wmax = float(p.omega_max)
+        self.reset([0.0] * 5 if x0 is None else x0)
+
+    # ------------------------------------------------------------------------------------
+    def reset(self, x_hat: Sequence[float]) -> None:
+        """Restart from ``x_hat`` (bumpless swap): the PI integral is set to omega so that
+        omega_hat = Kp*0 + I = omega is continuous; the next step's jump is only Kp*eps_k."""
+        x = check_state(x_hat, 'observer.lo')
+        w = max(-self._wmax, min(self._wmax, x[4]))
+        self._i = complex(x[0], x[1])
+        self._phi = complex(x[2], x[3])
+        self._w = w
+        self._int = w
+        self.x_hat = [x[0], x[1], x[2], x[3], w]
+        self.i_pred = (x[0], x[1])
+        self.innovation = (0.0, 0.0)
+        self.eps = 0.0
+        self.k = 0
+
+    @property
+    def integral_state(self) -> float:
+        """PI integral part I (rad/s): omega_hat = Kp*eps + I."""
+        return self._int
+
+    def gain_matrix(self, omega: Optional[float] = None):
+        """Real 4x2 gain K_L (list of rows) at mechanical speed omega (default omega_hat)."""
+        k_i, k_phi = lo_gains(self.coeffs, self.params.k,
+                              self._w if omega is None else omega)
+        return [[k_i.real, -k_i.imag], [k_i.imag, k_i.real],
+                [k_phi.real, -k_phi.imag], [k_phi.imag, k_phi.real]]
+
+    def step(self, y_alpha: float, y_beta: float, u_alpha: float, u_beta: float,
+             d_alpha: float = 0.0, d_beta: float = 0.0) -> None:
+        """Predict over [t_{k-1}, t_k] (RK4-equivalent map, omega_hat held), correct with y_k
+        (eq. 31 with the eq. 33 gain), adapt omega_hat (eq. 34 with the current error)."""
+        a1 = self._a1
+        a3 = self._a3
+        a4 = self._a4
+        we = self._pp * self._w
+        beta = complex(self._a5, we)
+        a3b = a3 * beta
+        i0 = self._i
+        p0 = self._phi
+        # f = A z + b
+        fi = a1 * i0 - a3b * p0 + complex(self._g * u_alpha + d_alpha,
+                                          self._g * u_beta + d_beta)
+        fp = a4 * i0 + beta * p0
+        # Horner form of z + h (I + hA/2 + h^2A^2/6 + h^3A^3/24) f  (== one RK4 step)
+        h4 = self._h4
+        wi = fi + h4 * (a1 * fi - a3b * fp)
+        wp = fp + h4 * (a4 * fi + beta * fp)
+        h3 = self._h3
+        vi = fi + h3 * (a1 * wi - a3b * wp)
+        vp = fp + h3 * (a4 * wi + beta * wp)
+        h2 = self._h2
+        wi = fi + h2 * (a1 * vi - a3b * vp)
+        wp = fp + h2 * (a4 * vi + beta * vp)
+        h = self._h
+        ip = i0 + h * wi
+        pp = p0 + h * wp
+        # innovation and correction (gains at omega_hat_{k-1}, scaled by Ts)
+        e = complex(y_alpha, y_beta) - ip
+        tki = complex(self._ki_re, self._ki_im * we)
+        i1 = ip + tki * e
+        p1 = pp + (self._kphi_c - tki * self._inv_a3) * e
+        er = e.real
+        ei = e.imag
+        # speed adaptation (current-error adaptive law, PI, mechanical rad/s)
+        eps = er * pp.imag - ei * pp.real
+        wmax = self._wmax
+        I = self._int + self._KiTs * eps
+        if I > wmax:
+            I = wmax
+        elif I < -wmax:
+            I = -wmax
+        w = self._Kp * eps + I
+        if w > wmax:
+            w = wmax
+        elif w < -wmax:
+            w = -wmax
+        self._int = I
+        self._w = w
+        self._i = i1
+        self._phi = p1
+        self.eps = eps
+        self.i_pred = (ip.real, ip.imag)
+        self.innovation = (er, ei)
+        self.x_hat = [i1.real, i1.imag, p1.real, p1.imag, w]
+        self.k += 1

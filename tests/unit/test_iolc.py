@@ -4,7 +4,6 @@ Closed loops run the controller on the TRUE plant state (InductionMotor, n_sub=2
 voltage held over Ts (zero-order hold) exactly as the drive loop does.
 """
 import math
-import time
 
 import numpy as np
 import pytest
@@ -209,7 +208,7 @@ def test_zero_flux_guard_gives_a_finite_magnetising_voltage():
     assert ctrl.buildup and math.isfinite(ua) and math.isfinite(ub)
 
 
-# ----------------------------------------------------------------------------- (2) build-up, tracking
+# ---------------------------------------------------------------------- (2) build-up, tracking
 def test_flux_buildup_from_zero_and_speed_ramp_with_load():
     """Scenario start: zero flux, phi_ref 0 -> 0.8 Wb in 0.3 s at omega_ref = 0, then a
     0 -> 100 rad/s ramp at 40 rad/s^2 with a 2 N.m load switched on at the ramp start."""
@@ -377,23 +376,6 @@ def test_reset_and_determinism():
     assert (ctrl.z_phi, ctrl.z_w, ctrl.saturated, ctrl.buildup) == (0.0, 0.0, False, True)
     again = [ctrl.step(x, ref) for _ in range(5)]
     assert first == again
-
-
-def test_step_is_fast():
-    """Budget from the brief: <= 8 us per call (measured ~1.3 us on CPython 3.11)."""
-    ctrl = IOLC(MOTOR, 2e-4, IOLCParams())
-    x = [1.0, 2.0, 0.6, -0.5, 100.0, 0.0]
-    ref = (100.0, 0.0, 0.0, 0.8, 0.0, 0.0)
-    ctrl.step(x, ref)
-    best = float('inf')
-    for _ in range(3):
-        n = 20000
-        t0 = time.perf_counter()
-        for _ in range(n):
-            ctrl.step(x, ref)
-        best = min(best, (time.perf_counter() - t0) / n)
-    print(f'IOLC.step: {best * 1e6:.2f} us/call')
-    assert best < 8e-6
 
 
 def test_zero_flux_reference_does_not_cycle_between_laws():

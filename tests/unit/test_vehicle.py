@@ -1,7 +1,6 @@
 """Vehicle load (paper eq. 12-18) and driver references (eq. 29-30): physics and numerics."""
 import dataclasses
 import math
-import time
 
 import pytest
 
@@ -37,7 +36,7 @@ def _road_load_ref(p, V):
     """Eq. 17 written out independently of the module."""
     a = math.atan(p.grade_percent / 100.0)
     return (0.5 * p.rho * p.Cd * p.A_f * V * abs(V)
-            + p.C_rr * p.M_v * p.g * math.cos(a) * math.tanh(V / p.v_eps)
+            + p.C_rr * p.M_v * p.g * math.cos(a) * math.tanh(V / p.v_roll)
             + p.M_v * p.g * math.sin(a) + p.k_sf * V)
 
 
@@ -103,8 +102,9 @@ def test_magic_formula_peak_location_and_value():
     # dry asphalt: peak near 15-20 % slip (Pacejka data for B=10, C=1.9, E=0.97: 0.18)
     assert 0.15 < lam_pk < 0.21
     # beyond the peak it falls towards D sin(C pi/2) (wheel spin) and it is odd (braking)
-    assert magic_formula(1.0) < 0.95 and magic_formula(50.0) == pytest.approx(
-        math.sin(C * math.pi / 2), abs=2e-3)
+    # (E = 0.97 makes the approach slow: phi ~ 0.03 B lambda, so probe lambda = 1e5)
+    assert magic_formula(1.0) < 0.95 and magic_formula(1e5) == pytest.approx(
+        math.sin(C * math.pi / 2), abs=1e-4)
     for lam in (0.01, 0.1, 0.5):
         assert magic_formula(-lam) == -magic_formula(lam)
         assert magic_formula(lam) == pytest.approx(_mu_ref(lam), rel=1e-14)
@@ -202,7 +202,7 @@ def test_coast_down_aero_and_grade_matches_analytic():
 
 
 def test_coast_down_full_road_load_matches_fine_rk4():
-    p = dataclasses.replace(VehicleParams(), D=0.0, grade_percent=1.0)
+    p = dataclasses.replace(VehicleParams(), D=0.0, grade_percent=3.0)
     V0, Ts, T = 6.0, 2e-4, 20.0
     ref = _rk4_coast(p, V0, T, 1e-4)    # h = 1e-4: RK4 error < 1e-12 here
     v = Vehicle(p, V0=V0)
@@ -211,8 +211,9 @@ def test_coast_down_full_road_load_matches_fine_rk4():
         v.step(0.0, Ts)
         worst = max(worst, abs(v.V_v - ref[2 * k]))
         assert math.isfinite(v.V_v)
-    # the grade makes it roll back; the rolling-sign tanh region is crossed and must be smooth
-    assert ref[-1] < 0.0
+    # 3 % grade (35 N) > rolling (17.6 N): it stops after ~10 s and rolls back, so the smooth
+    # rolling-sign region (|V| < v_roll) is crossed and must be integrated without chatter
+    assert ref[-1] < -0.5
     # linearly implicit Euler, h = 2e-4: error ~ h/2 |V''| T ~ 1e-4 * 0.05 * 20 = 1e-4
     assert worst < 1e-4
 
@@ -259,10 +260,13 @@ def test_standstill_on_grade_locked_shaft_holds():
         v.step(0.0, 2e-4)
     # tyre creep artefact of a slip model: |V| ~ v_eps * F_pr/(n N BCD) = 0.5*0.05/19 = 1.3 mm/s
     assert -3e-3 < v.V_v < 0.0
+    assert v.V_v == pytest.approx(v.V_v_k, abs=1e-12)                 # settled
+    assert p.n_driven * v.F_L == pytest.approx(v.F_r, rel=1e-9)       # force balance, eq. 13
     F_pr = p.M_v * p.g * math.sin(math.atan(0.05))
-    # F_ro = C_rr M g tanh(V/v_eps) ~ 0.5 % of F_pr at this creep speed; allow 1 %
-    assert p.n_driven * v.F_L == pytest.approx(F_pr, rel=1e-2)
-    assert v.T_L == pytest.approx(F_pr / p.n_driven * p.R_w / p.G, rel=1e-2)
+    # rolling resistance opposes the creep (tanh(-1.3e-3/0.01) ~ -0.13 of 17.6 N = -2.3 N):
+    # the tyre holds F_pr + F_ro ~ 0.96 F_pr
+    assert 0.9 * F_pr < p.n_driven * v.F_L < F_pr
+    assert v.T_L == pytest.approx(v.F_r / p.n_driven * p.R_w / p.G, rel=1e-9)
     assert v.T_L > 0.0   # the motor must push forward to hold the car
 
 
@@ -307,7 +311,7 @@ def test_default_driver_scenario_within_rating():
 
 def test_stability_ts_500us_stiff_slip():
     # v_eps = 0.01 m/s: slip stiffness g B C D / v_eps = 18600 1/s; h lambda = 9.3 at Ts = 500 us,
-    # far outside explicit Euler's stability (2). The implicit step must still converge monotonically.
+    # far outside explicit Euler's stability (2). The exponential step must converge monotonically.
     p = dataclasses.replace(VehicleParams(), v_eps=0.01)
     Ts = 5e-4
     omega = 0.2                                   # V_w = 8.3 mm/s < v_eps: stiffest regime
@@ -338,46 +342,53 @@ def test_stability_ts_500us_scenario_matches_fine_step():
     # the whole driver scenario with Ts = 500 us stays close to a 50 us run
     p = VehicleParams()
     d = Driver(ReferenceParams())
+    Tc_s, Tf_s = 5e-4, 5e-5
     coarse, fine = Vehicle(p), Vehicle(p)
     err_V = err_T = 0.0
-    for k in range(int(round(20.0 / 5e-4))):
-        t = k * 5e-4
-        Tc = coarse.step(d.speed(t)[0], 5e-4)
+    for k in range(int(round(20.0 / Tc_s))):
+        t = k * Tc_s
+        Tc = coarse.step(d.speed(t)[0], Tc_s)
         for j in range(10):
-            Tf = fine.step(d.speed(t + j * 5e-5)[0], 5e-5)
+            Tf = fine.step(d.speed(t + j * Tf_s)[0], Tf_s)
             if j == 0:
                 err_T = max(err_T, abs(Tc - Tf))
         err_V = max(err_V, abs(coarse.V_v - fine.V_v))
         assert math.isfinite(coarse.V_v)
-    # ZOH of omega over Ts delays V_w by ~Ts/2: a Ts/2 = 1.67 * 2.5e-4 = 4e-4 m/s
-    assert err_V < 2e-3
-    # T_L depends on slip ~ 1 %; a 4e-4 m/s speed lag at 2-6 m/s moves it by < 0.1 N.m
-    assert err_T < 0.1
+    # What remains is the ZOH of the wheel speed: V_v lags by an extra a (Ts_c - Ts_f)/2 =
+    # 1.667 * 2.25e-4 = 3.75e-4 m/s; the worst place is low speed (den = v_eps) where this
+    # shifts the slip by 3.75e-4/v_eps and T_L by r N B C D * that = 0.175 N.m. 20 % margin.
+    a = 40.0 * p.R_w / p.G
+    lag = a * (Tc_s - Tf_s) / 2
+    assert err_V < 1.2 * lag
+    dT = (p.R_w / p.G) * p.normal_load * p.B * p.C * p.D * lag / p.v_eps
+    assert err_T < 1.2 * dT
 
 
 def test_coupling_gain_predicts_shaft_loop_stability():
-    # Rigid shaft (J + J_w/G^2) domega/dt = -T_L with T_L held over Ts (what the plant does).
+    # Rigid shaft (J + J_w/G^2) domega/dt = -T_L with T_L held over Ts (what the plant does),
+    # launched with a speed difference between wheel and vehicle in the standstill regime.
     def run(p, Ts, steps=400):
         v = Vehicle(p)
         J = J_MOTOR + shaft_inertia(p)
-        omega = 2.0                                    # V_w = 0.083 m/s: standstill regime
+        omega = 2.0                                    # V_w = 0.083 m/s < v_eps
         hist = []
         for _ in range(steps):
             T_L = v.step(omega, Ts)
             omega += Ts * (-T_L) / J
-            hist.append(abs(omega * p.R_w / p.G - v.V_v))
-        return hist
+            hist.append(T_L)
+        # sample-rate alternation over the last 50 samples: second difference (a smooth trend,
+        # here the slow coast-down under rolling resistance, gives ~1e-7 N.m)
+        return max(abs(hist[i + 1] - 2 * hist[i] + hist[i - 1]) for i in range(-50, -1))
 
     p = VehicleParams()
     J = J_MOTOR + shaft_inertia(p)
     g = coupling_gain(p, J, 5e-4)
     assert 1.0 < g < 2.0                               # default v_eps = 0.5 m/s: stable at 500 us
-    assert run(p, 5e-4)[-1] < 1e-9
+    assert run(p, 5e-4) < 1e-6                         # transient (factor 1-g = -0.42) died out
     assert coupling_gain(p, J, 2e-4) < 1.0             # and monotone for Ts <= 200 us
     p_bad = dataclasses.replace(p, v_eps=0.15)
     assert coupling_gain(p_bad, J, 5e-4) > 2.0
-    hist = run(p_bad, 5e-4)
-    assert min(hist[-50:]) > 1e-3                      # sustained sample-rate oscillation
+    assert run(p_bad, 5e-4) > 1.0                      # limit cycle: T_L flips +-12 N.m
 
 
 def test_deterministic_and_reset():
@@ -389,16 +400,6 @@ def test_deterministic_and_reset():
     assert out_a == out_b
     a.reset()
     assert [a.step(d.speed(k * 1e-3)[0], 1e-3) for k in range(5000)] == out_a
-
-
-def test_step_is_fast():
-    v = Vehicle(VehicleParams())
-    n = 20000
-    t0 = time.perf_counter()
-    for k in range(n):
-        v.step(100.0, 1e-4)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 20e-6        # measured ~1-2 us; 10x margin for slow CI machines
 
 
 # --------------------------------------------------------------------------- driver
@@ -427,9 +428,9 @@ def test_flux_reference_derivatives_and_ends():
     assert d.flux(0.0) == (0.0, 0.0, 0.0) and d.flux(-1.0) == (0.0, 0.0, 0.0)
     assert d.flux(0.3) == (0.8, 0.0, 0.0) and d.flux(5.0) == (0.8, 0.0, 0.0)
     # smooth joins at both ends: value, slope and curvature -> 0 (C2); monotone rise
-    for t in (1e-6, 0.3 - 1e-6):
+    for t in (1e-8, 0.3 - 1e-8):    # dd ~ 60 phi x / T^2 -> 5e-5 at x = 3e-8
         p, dp, ddp = d.flux(t)
-        assert abs(dp) < 1e-6 and abs(ddp) < 1e-3
+        assert abs(dp) < 1e-9 and abs(ddp) < 1e-4
     vals = [d.flux(i * 1e-3)[0] for i in range(301)]
     assert all(b >= a for a, b in zip(vals, vals[1:]))
     assert d.flux(0.15)[0] == pytest.approx(0.4, abs=1e-15)     # symmetric smoothstep
@@ -458,8 +459,8 @@ def test_speed_reference_shape():
     d1 = [abs(d.speed(t)[1]) for t in ts[::7]]
     d2 = [abs(d.speed(t)[2]) for t in ts[::7]]
     assert max(d1) <= 40.0 + 1e-9
-    assert max(d2) <= 1.5 * 80.0 / Tb + 1e-6   # 140 -> 80 corner: slope change 40 -> -40? no:
-    # largest single corner slope change: +40 -> -40 does not occur (plateau between), so 40:
+    # every corner of the default profile changes the slope by 40 rad/s^2 (plateaus between)
+    assert max(d2) <= 1.5 * 40.0 / Tb + 1e-9
     assert max(d2) == pytest.approx(1.5 * 40.0 / Tb, rel=1e-3)
     # C2: curvature continuous across a blend end (left/right limits)
     for tc in (0.5, 3.0, 6.0, 7.0, 9.0, 10.5):

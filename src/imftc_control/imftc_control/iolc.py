@@ -55,8 +55,9 @@ so dy2 is computed with T_L = 0: ``dy2_model = dy2 + T_L/J``. Because T_L only e
 the friction, the true output obeys ``ddy2 = v2 + f_v T_L/J^2``; with the PD law of eq. 30 the
 speed error e = omega_ref - omega then satisfies
 ``e'' + k2 e' + k1 e = T_L (k2 - f_v/J)/J``, a steady error ``T_L (k2 - f_v/J)/(J k1)`` which for
-lambda_w = 40 1/s and rated T_L = 5 N.m is about 36 rad/s (the model velocity is off by
-T_L/J = 1429 rad/s^2). With ``v = r'' + k2 (r' - y'_model) + k1 (r - y) + k0 z``, ``z' = r - y``:
+lambda_w = 40 1/s (double pole: k2 = 80, k1 = 1600) and rated T_L = 5 N.m is 71 rad/s (the model
+velocity is off by T_L/J = 1429 rad/s^2). With
+``v = r'' + k2 (r' - y'_model) + k1 (r - y) + k0 z``, ``z' = r - y``:
 ``z''' + k2 z'' + k1 z' + k0 z = T_L (k2 - f_v/J)/J`` so, the polynomial being Hurwitz, z tends to
 ``T_L (k2 - f_v/J)/(J k0)`` and e = z' -> 0 for any constant T_L: the integrator absorbs the load
 (and ``T_L ~ J k0 z/(k2 - f_v/J)`` at steady state). The same holds on y1 for any constant
@@ -67,8 +68,9 @@ Gains: triple real pole at -lambda, ``k2 = 3 lambda, k1 = 3 lambda^2, k0 = lambd
 (lambda_phi for y1, lambda_w for y2); with integral=False the PD gains of eq. 29-30 use a double
 pole (``k2 = 2 lambda, k1 = lambda^2``). Anti-windup: conditional integration (clamping): on a
 step whose voltage vector is saturated an integrator is only updated if that reduces its magnitude
-(e z < 0; it unwinds towards 0, never past it). A plain freeze is not enough: after a speed step the integrator charged before the
-limit is reached would stay frozen and hold the drive at the voltage-limited speed for ever.
+(e z < 0; it unwinds towards 0, never past it). A plain freeze is not enough: after a speed step
+the integrator charged before the limit is reached would stay frozen and hold the drive at the
+voltage-limited speed for ever.
 
 Voltage limit (not in the paper). A two-level inverter with DC link Vdc (default 540 V, i.e. a
 400 V three-phase rectified bus) under SVPWM produces, in its linear region, any vector with

@@ -51,7 +51,7 @@ DEFAULT_POINTS = ((0.0, 0.0), (0.5, 0.0), (3.0, 100.0), (6.0, 100.0), (7.0, 140.
 
 
 def _as_points(points):
-    """Normalise a list/tuple of pairs to a tuple of (float, float); leave bad input for validate."""
+    """Normalise pairs to a tuple of (float, float); bad input is left for validate()."""
     try:
         return tuple((float(t), float(w)) for t, w in points)
     except (TypeError, ValueError):

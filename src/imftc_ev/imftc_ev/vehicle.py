@@ -8,7 +8,7 @@ The paper's vehicle has "independently equipped motors to drive each wheel". We 
 ``n_driven`` identical driven corners (each with its own 1 kW motor and gear); all corners get
 the same reference, so they all deliver the same tyre force ``F_L`` and eq. 13 becomes
 
-    M_v dV_v/dt = n_driven F_L - F_r                                   (paper eq. 13, n_driven corners)
+    M_v dV_v/dt = n_driven F_L - F_r              (paper eq. 13 with n_driven corners)
 
 ``n_driven = 1, load_share = 1`` is the paper's literal single-wheel form (N = vehicle weight).
 
@@ -32,12 +32,16 @@ the same reference, so they all deliver the same tyre force ``F_L`` and eq. 13 b
   linear damper ``F_L ~ B C D N (V_w - V_v)/v_eps`` (a crude stand-in for the tyre relaxation
   length, which is what really regularises a tyre at standstill).
 * Road load (eq. 17): ``F_r = F_ad + F_ro + F_pr + F_sf``
-  ``F_ad = 0.5 rho Cd A_f V|V|`` (aerodynamic), ``F_ro = C_rr M g cos(alpha) tanh(V/v_eps)``
+  ``F_ad = 0.5 rho Cd A_f V|V|`` (aerodynamic), ``F_ro = C_rr M g cos(alpha) tanh(V/v_roll)``
   (rolling; tanh is a smooth sign so a vehicle at rest does not chatter), ``F_pr = M g sin(alpha)``
   (profile/grade force, alpha = atan(grade_percent/100), uphill positive) and ``F_sf = k_sf V``
   (Stokes/viscous friction). Power eq. 18: ``P_v = V_v F_r``.
+  The rolling sign uses its own small speed ``v_roll`` (0.01 m/s), not the slip guard ``v_eps``:
+  with tanh(V/0.5) a free-rolling vehicle on a 1 % grade would roll back at a steady 0.4 m/s,
+  because the smoothed rolling resistance cannot hold it; with v_roll = 0.01 m/s it creeps at
+  8 mm/s (a smooth sign cannot represent static friction exactly).
   Known artifact of a slip-based tyre: standing on a grade with the shaft locked, the vehicle
-  creeps at ``|V| ~ v_eps * lambda_hold`` (about 1 mm/s on 5 % with the defaults).
+  creeps at ``|V| ~ v_eps * lambda_hold`` (about 1.3 mm/s on 5 % with the defaults).
 
 Scaled vehicle (defaults; the paper emulates the vehicle on a bench with a 1 kW, 5 N.m motor)
 ------------------------------------------------------------------------------------------
@@ -62,13 +66,24 @@ k_sf = 1.0 N s/m``, flat road. Budget for the scenario (motor speed ramps <= 40 
 
 Numerics
 --------
-Slip stiffness: d(dV_v/dt)/dV_v ~ -n N B C D/(M_v max(|V|, v_eps)) = -(n load_share) g cos(alpha) BCD
-/ max(|V|, v_eps) = -186/max(|V|, v_eps) 1/s, i.e. -373 1/s at standstill with v_eps = 0.5 m/s
-and -18600 1/s if v_eps = 0.01 m/s. ``step`` therefore advances V_v with ``n_sub`` linearly implicit
-(Rosenbrock-) Euler sub-steps ``V += h f / (1 + h max(0, -df/dV))`` with the analytic Jacobian:
-L-stable for the dissipative part, so any Ts is stable (tested for Ts = 500 us at v_eps = 0.01),
-first order accurate; the non-dissipative part (df/dV > 0 beyond the tyre peak) is physical
-wheel-spin and is integrated explicitly.
+Slip stiffness: d(dV_v/dt)/dV_v ~ -n N B C D/(M_v max(|V|, v_eps))
+= -(n load_share) g cos(alpha) B C D / max(|V|, v_eps) = -186/max(|V|, v_eps) 1/s, i.e.
+-373 1/s at standstill with v_eps = 0.5 m/s and -18600 1/s if v_eps = 0.01 m/s. It does not
+depend on the mass (N scales with M_v).
+``step`` therefore advances V_v with ``n_sub`` (default 1) exponential-Euler sub-steps
+
+    V <- V + f(V) (1 - exp(-h c)) / c,
+    c = (n N / M_v) mu(lambda) / (lambda den) + F_r'(V) / M_v >= 0,
+
+where den = max(|V_w|, |V|, v_eps) (exact for dV/dt = f frozen-linearised with stiffness c).
+The tyre term uses its chord stiffness mu/lambda, which is >= 0 everywhere (the tyre force always
+pulls V_v towards V_w, also beyond the Magic-Formula peak where the tangent is negative); the
+road-load terms use their tangent F_r' >= 0 (every term of eq. 17 is non-decreasing in V). For
+the tyre alone the step is V_w - V <- (V_w - V) exp(-h c): it never overshoots V_w and is stable
+for any h (tested at Ts = 500 us with v_eps = 0.01 m/s, h c = 9.3, where explicit Euler
+oscillates and diverges). At small slip the chord equals the Jacobian B C D. With the wheel
+speed held over Ts (ZOH, the only information available), a wheel ramp of acceleration a is
+followed with the exact ZOH lag a/c + a Ts/2 (backward Euler would add a Ts instead of a Ts/2).
 
 Cross-process coupling (for whoever integrates the shaft): T_L is held over [t_k, t_k + Ts]
 while the shaft moves, which is an explicit coupling with per-sample loop gain
@@ -116,7 +131,8 @@ class VehicleParams:
     E: float = 0.97              # Magic Formula curvature factor
     n_driven: int = 4            # identical driven corners (one motor each)
     load_share: float = 0.25     # fraction of the weight on each driven wheel
-    v_eps: float = 0.5           # slip / rolling-sign guard speed (m/s), see module docstring
+    v_eps: float = 0.5           # slip guard speed (m/s), see module docstring
+    v_roll: float = 0.01         # rolling-resistance smooth-sign speed (m/s), tanh(V/v_roll)
 
     def validate(self, prefix: str = 'vehicle') -> None:
         """Raise ValueError('vehicle.<key>: reason') for impossible values. Not in the paper."""
@@ -126,7 +142,7 @@ class VehicleParams:
                 raise ValueError(f'{prefix}.{key}: must be a finite number, got {v!r}')
             return v
 
-        for key in ('M_v', 'R_w', 'G', 'g', 'B', 'C', 'v_eps'):
+        for key in ('M_v', 'R_w', 'G', 'g', 'B', 'C', 'v_eps', 'v_roll'):
             if not num(key) > 0:
                 raise ValueError(f'{prefix}.{key}: must be > 0, got {getattr(self, key)!r}')
         for key in ('J_w', 'rho', 'Cd', 'A_f', 'C_rr', 'k_sf', 'D'):
@@ -165,7 +181,7 @@ class VehicleParams:
 
     @property
     def grade_rad(self) -> float:
-        """Road inclination alpha = atan(grade_percent/100) (rad). Not in the paper (eq. 17 F_pr)."""
+        """Road inclination alpha = atan(grade_percent/100) (rad); enters eq. 17 (F_pr, F_ro)."""
         return math.atan(self.grade_percent / 100.0)
 
     @property
@@ -195,7 +211,7 @@ def magic_formula(lam: float, B: float = 10.0, C: float = 1.9, D: float = 1.0,
 
 def magic_formula_slope(lam: float, B: float = 10.0, C: float = 1.9, D: float = 1.0,
                         E: float = 0.97) -> float:
-    """d mu / d lambda of :func:`magic_formula` (analytic; B C D at lambda = 0). Not in the paper."""
+    """d mu/d lambda of :func:`magic_formula` (analytic; = B C D at lambda = 0). Not in paper."""
     x = B * lam
     phi = x - E * (x - math.atan(x))
     dphi = B * (1.0 - E) + E * B / (1.0 + x * x)
@@ -213,7 +229,7 @@ def road_load(params: VehicleParams, V_v: float):
     a = params.grade_rad
     Mg = params.M_v * params.g
     F_ad = 0.5 * params.rho * params.Cd * params.A_f * V_v * abs(V_v)
-    F_ro = params.C_rr * Mg * math.cos(a) * math.tanh(V_v / params.v_eps)
+    F_ro = params.C_rr * Mg * math.cos(a) * math.tanh(V_v / params.v_roll)
     F_pr = Mg * math.sin(a)
     F_sf = params.k_sf * V_v
     return F_ad, F_ro, F_pr, F_sf
@@ -248,7 +264,7 @@ class Vehicle:
     __slots__ = ('params', 'n_sub', 'V_v', 'V_v_k', 'V_w', 'omega_w', 'slip', 'mu', 'F_L',
                  'F_r', 'F_ad', 'F_ro', 'F_pr', 'F_sf', 'P_v', 'T_L', 'dTL_domega',
                  '_inv_G', '_R_w', '_r', '_N', '_nN', '_inv_M', '_c_ad', '_F_ro0', '_k_sf',
-                 '_v_eps', '_B', '_C', '_D', '_E', '_V0')
+                 '_v_eps', '_v_roll', '_B', '_C', '_D', '_E', '_V0')
 
     def __init__(self, params: VehicleParams, n_sub: int = 1, V0: float = 0.0):
         params.validate()
@@ -271,12 +287,13 @@ class Vehicle:
         self.F_pr = Mg * math.sin(a)
         self._k_sf = params.k_sf
         self._v_eps = params.v_eps
+        self._v_roll = params.v_roll
         self._B, self._C, self._D, self._E = params.B, params.C, params.D, params.E
         self._V0 = float(V0)
         self.reset()
 
     def reset(self, V0: float | None = None) -> None:
-        """Back to the initial vehicle speed (or V0) with all outputs re-evaluated at omega = V_v/r."""
+        """Back to the initial speed (or V0); outputs evaluated at omega = G V_v/R_w (no slip)."""
         if V0 is not None:
             self._V0 = float(V0)
         self.V_v = self._V0
@@ -293,7 +310,7 @@ class Vehicle:
         self.F_L = self.mu * self._N
         self.T_L = self.F_L * self._r
         self.F_ad = self._c_ad * V * abs(V)
-        self.F_ro = self._F_ro0 * math.tanh(V / self._v_eps)
+        self.F_ro = self._F_ro0 * math.tanh(V / self._v_roll)
         self.F_sf = self._k_sf * V
         self.F_r = self.F_ad + self.F_ro + self.F_pr + self.F_sf
         self.P_v = V * self.F_r
@@ -305,14 +322,16 @@ class Vehicle:
     def step(self, omega: float, Ts: float) -> float:
         """Return T_L = F_L R_w / G (N.m) for [t_k, t_k+Ts] and advance V_v by Ts.
 
-        Paper eq. 13-17 (tyre force eq. 15-16 at t_k, vehicle eq. 13 integrated with linearly
-        implicit Euler sub-steps, see module docstring); T_L is the tyre-force reaction at the
+        Paper eq. 13-17 (tyre force eq. 15-16 at t_k, vehicle eq. 13 integrated with
+        exponential-Euler sub-steps, see module docstring); T_L is the tyre-force reaction at the
         motor shaft (eq. 12 referred through the gear).
         """
         atan = math.atan
         tanh = math.tanh
         B, C, D, E = self._B, self._C, self._D, self._E
         v_eps = self._v_eps
+        inv_vr = 1.0 / self._v_roll
+        BCD = B * C * D
         N = self._N
         c_ad = self._c_ad
         F_ro0 = self._F_ro0
@@ -327,32 +346,18 @@ class Vehicle:
         inv_M = self._inv_M
         for k in range(self.n_sub):
             aV = V if V >= 0.0 else -V
-            # guarded slip (eq. 16) and d lambda / d V_v
-            if aW >= aV:
-                if aW > v_eps:
-                    den = aW
-                    lam = (V_w - V) / den
-                    dlam = -1.0 / den
-                else:
-                    den = v_eps
-                    lam = (V_w - V) / den
-                    dlam = -1.0 / den
-            elif aV > v_eps:
-                den = aV
-                lam = (V_w - V) / den
-                dlam = -(1.0 + lam) / den if V > 0.0 else -(1.0 - lam) / den
-            else:
+            # guarded slip (eq. 16)
+            den = aW if aW >= aV else aV
+            if den < v_eps:
                 den = v_eps
-                lam = (V_w - V) / den
-                dlam = -1.0 / den
-            # Magic Formula (eq. 15) and its slope
+            lam = (V_w - V) / den
+            # Magic Formula (eq. 15)
             x = B * lam
             phi = x - E * (x - atan(x))
             ang = C * atan(phi)
             mu = D * math.sin(ang)
-            dmu = D * math.cos(ang) * C / (1.0 + phi * phi) * (B * (1.0 - E) + E * B / (1.0 + x * x))
             # road load (eq. 17)
-            th = tanh(V / v_eps)
+            th = tanh(V * inv_vr)
             F_ad = c_ad * V * aV
             F_ro = F_ro0 * th
             F_sf = k_sf * V
@@ -372,19 +377,24 @@ class Vehicle:
                 self.P_v = V * F_r
                 T_L = F_L * self._r
                 self.T_L = T_L
-                # d lambda / d V_w, for the optional semi-implicit shaft coupling
+                # dT_L/domega = r^2 N mu'(lambda) d lambda/d V_w (optional semi-implicit coupling)
+                dmu = (D * math.cos(ang) * C / (1.0 + phi * phi)
+                       * (B * (1.0 - E) + E * B / (1.0 + x * x)))
                 if aW > aV and aW > v_eps:
                     dlw = (1.0 - lam) / den if V_w > 0.0 else (1.0 + lam) / den
                 else:
                     dlw = 1.0 / den
                 r = self._r
                 self.dTL_domega = r * r * N * dmu * dlw
-            # eq. 13: M dV/dt = n F_L - F_r ; linearly implicit Euler on the dissipative part
+            # eq. 13: M dV/dt = n F_L - F_r, exponential Euler with the stiffness c >= 0: tyre
+            # chord mu/lambda (it always pulls V_v towards V_w), road load tangent
             f = nN_M * mu - F_r * inv_M
-            dfdV = nN_M * dmu * dlam - (2.0 * c_ad * aV + F_ro0 * (1.0 - th * th) / v_eps
-                                        + k_sf) * inv_M
-            if dfdV < 0.0:
-                V += h * f / (1.0 - h * dfdV)
+            q = mu / lam if (x > 1e-6 or x < -1e-6) else BCD
+            c = nN_M * q / den + (2.0 * c_ad * aV + F_ro0 * (1.0 - th * th) * inv_vr
+                                  + k_sf) * inv_M
+            hc = h * c
+            if hc > 1e-12:
+                V -= f * math.expm1(-hc) / c     # exponential Euler: V + f (1 - e^{-hc}) / c
             else:
                 V += h * f
         self.V_v = V

@@ -105,9 +105,9 @@ class LOParams:
     omega_max: clamp of omega_hat and of the integral state (rad/s, mechanical).
     """
 
-    k: float = 1.5
-    Kp: float = 40.0
-    Ki: float = 20000.0
+    k: float = 2.0
+    Kp: float = 30.0
+    Ki: float = 15000.0
     omega_max: float = 2000.0
 
     def validate(self, prefix: str = 'observer.lo') -> None:

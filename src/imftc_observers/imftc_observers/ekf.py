@@ -1,0 +1,292 @@
+"""Extended Kalman filter, paper section 4.2, eq. 35-38.
+
+State X = [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega] (omega MECHANICAL rad/s) with
+omega a random-walk state; measurement Y = the two stator currents, C = [I2 0] (eq. 35, 37);
+Q (5 diag) and R (2 diag) from configuration; NOMINAL motor parameters.
+
+Discrete model g (eq. 35) -- not spelled out in the paper
+---------------------------------------------------------
+Over [t_{k-1}, t_k] omega is constant (random walk), u and the known disturbance d (A/s, the
+FTC's estimate of the eq. 1 fault) are held, so z = [i, phi] (complex, see :mod:`.base`)
+obeys z' = A(omega) z + [g u + d, 0] with the complex 2x2 A = [[a1, -a3 beta], [a4, beta]],
+beta = a5 + j p omega. g is the RK4-equivalent 4th-order Taylor map (same as the LO)::
+
+    z_k = M z_{k-1} + Gamma (g u + d),   M = I + hA S,   Gamma = h S e1,
+    S = I + hA/2 + h^2 A^2/6 + h^3 A^3/24                     (h = Ts)
+
+evaluated in closed form with Cayley-Hamilton (A^2 = tau A - delta I, tau = a1 + beta,
+delta = det A = beta (a1 + a3 a4)), so S = s0 I + s1 A and M = m0 I + m1 A with complex
+scalars s0, s1, m0, m1. The Jacobian F (eq. 37) is the EXACT Jacobian of this discrete map:
+the (i, phi) block is the real form of M (the map is complex-linear in z), the omega column is
+dM/domega z + dGamma/domega (g u + d) by the chain rule through tau, delta, s0, s1, m0, m1
+(checked against finite differences in the tests), and the omega row is [0 0 0 0 1].
+
+Filter (eq. 36, standard order, consistent with the Observer.step contract)
+---------------------------------------------------------------------------
+predict (posterior k-1 -> prior k):   X- = g(X_{k-1}, u),   P- = F P F^T + Q
+update with y_k:   nu = y_k - C X-,   S = C P- C^T + R (2x2, inverted in closed form),
+                   K = P- C^T S^-1,   X = X- + K nu,   P = P- - K S K^T, then symmetrised.
+The paper's eq. 36 writes the correction with Y(k) - C X(k) of the previous sample (a one-step
+lag); here the innovation uses the prediction to t_k and the measurement at t_k.
+
+Deviation from the paper: eq. 38 adds a PI speed-adaptation law on top of the EKF. With omega
+a state of the filter, the Kalman gain already maps the current innovation onto omega (through
+the cross-covariance P_{omega,i} built by the omega column of F); a second, PI-driven speed
+estimate would double-count the same innovation and make the filter inconsistent with its own
+covariance. It is therefore dropped.
+
+``S`` (2x2 tuple) and ``nis`` (normalised innovation squared nu^T S^-1 nu, chi-square(2) under
+a consistent filter) are exposed for consistency tests and for the FTC residual.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from .base import Observer, check_state, check_Ts
+
+__all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
+
+
+@dataclass(frozen=True)
+class EKFParams:
+    """EKF configuration (``observer.ekf.*``), all diagonal, per-sample (discrete) covariances.
+
+    q: process noise [i_a, i_b (A^2), phi_a, phi_b (Wb^2), omega ((rad/s)^2)] per step.
+       q_omega sets the speed random walk: the load steps of the EV (5 N.m / J = 1400 rad/s^2,
+       0.3 rad/s per 200 us step) must be trackable; q_i, q_phi cover model error (Rs/Rr
+       drift, discretisation, inverter).
+    r: measurement noise variance of i_a, i_b (A^2); set to sigma^2 of the current sensor.
+    p0: initial covariance diagonal (cold start, e.g. zero flux and an unknown speed).
+    p_reset: covariance diagonal installed by reset() (bumpless swap from another observer's
+       converged estimate: that estimate is believed to within a fraction of a rad/s).
+    """
+
+    q: Tuple[float, ...] = (1.0e-5, 1.0e-5, 1.0e-8, 1.0e-8, 5.0e-2)
+    r: Tuple[float, ...] = (1.0e-3, 1.0e-3)
+    p0: Tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0e3)
+    p_reset: Tuple[float, ...] = (1.0e-3, 1.0e-3, 1.0e-5, 1.0e-5, 1.0)
+
+    def validate(self, prefix: str = 'observer.ekf') -> None:
+        """Raise ValueError('observer.ekf.<key>: reason')."""
+        for key, n, strict in (('q', 5, False), ('r', 2, True), ('p0', 5, True),
+                               ('p_reset', 5, True)):
+            v = getattr(self, key)
+            if isinstance(v, (str, bytes)) or not hasattr(v, '__len__') or len(v) != n:
+                raise ValueError(f'{prefix}.{key}: must be a sequence of {n} numbers '
+                                 f'(diagonal), got {v!r}')
+            for j, e in enumerate(v):
+                if isinstance(e, bool) or not isinstance(e, (int, float)) \
+                        or not math.isfinite(e):
+                    raise ValueError(f'{prefix}.{key}: element {j} must be a finite number, '
+                                     f'got {e!r}')
+                if strict and e <= 0:
+                    raise ValueError(f'{prefix}.{key}: element {j} must be > 0, got {e!r}')
+                if not strict and e < 0:
+                    raise ValueError(f'{prefix}.{key}: element {j} must be >= 0, got {e!r}')
+
+
+def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
+              d_a: float = 0.0, d_b: float = 0.0, jacobian: bool = True):
+    """Discrete model g of eq. 35 (RK4-equivalent, omega held) and its omega sensitivity.
+
+    Returns ``(x_next[5], M, dz)`` with ``M = (M11, M12, M21, M22)`` the complex 2x2 block
+    (d z_next / d z) and ``dz = (d i_next/d omega, d phi_next/d omega)`` (complex), or
+    ``(x_next, None, None)`` if ``jacobian`` is False. Not in the paper (discretisation).
+    """
+    h = Ts
+    a1 = c.a1
+    a3 = c.a3
+    a4 = c.a4
+    kap = c.a1 + c.a3 * c.a4
+    jp = complex(0.0, c.p)
+    i0 = complex(x[0], x[1])
+    p0 = complex(x[2], x[3])
+    w = x[4]
+    bi = complex(c.g * u_a + d_a, c.g * u_b + d_b)
+    beta = complex(c.a5, c.p * w)
+    tau = a1 + beta
+    delta = beta * kap
+    hh = h * h
+    hhh = hh * h
+    s0 = 1.0 - hh * delta / 6.0 - hhh * tau * delta / 24.0
+    s1 = 0.5 * h + hh * tau / 6.0 + hhh * (tau * tau - delta) / 24.0
+    m0 = 1.0 - h * s1 * delta
+    m1 = h * (s0 + s1 * tau)
+    M11 = m0 + m1 * a1
+    M12 = -a3 * m1 * beta
+    M21 = a4 * m1
+    M22 = m0 + m1 * beta
+    Gi = h * (s0 + s1 * a1)
+    Gp = h * s1 * a4
+    i1 = M11 * i0 + M12 * p0 + Gi * bi
+    p1 = M21 * i0 + M22 * p0 + Gp * bi
+    xn = [i1.real, i1.imag, p1.real, p1.imag, w]
+    if not jacobian:
+        return xn, None, None
+    ddel = jp * kap
+    ds0 = -hh * ddel / 6.0 - hhh * (jp * delta + tau * ddel) / 24.0
+    ds1 = hh * jp / 6.0 + hhh * (2.0 * tau * jp - ddel) / 24.0
+    dm0 = -h * (ds1 * delta + s1 * ddel)
+    dm1 = h * (ds0 + ds1 * tau + s1 * jp)
+    di = ((dm0 + dm1 * a1) * i0 - a3 * (dm1 * beta + m1 * jp) * p0
+          + h * (ds0 + ds1 * a1) * bi)
+    dp = a4 * dm1 * i0 + (dm0 + dm1 * beta + m1 * jp) * p0 + h * ds1 * a4 * bi
+    return xn, (M11, M12, M21, M22), (di, dp)
+
+
+class ExtendedKalmanFilter(Observer):
+    """EKF on [i_s, phi_r, omega] with current measurements (paper eq. 35-37; eq. 38 dropped)."""
+
+    name = 'ekf'
+
+    def __init__(self, motor, Ts: float, params: Optional[EKFParams] = None,
+                 x0: Optional[Sequence[float]] = None):
+        motor.validate()
+        self.params = EKFParams() if params is None else params
+        self.params.validate()
+        self.motor = motor
+        self.Ts = check_Ts(Ts)
+        c = motor.coefficients()          # NOMINAL parameters
+        self.coeffs = c
+        p = self.params
+        self._Q = np.diag(np.asarray(p.q, dtype=float))
+        self._r1 = float(p.r[0])
+        self._r2 = float(p.r[1])
+        self._F = np.eye(5)
+        self._Fv = self._F.reshape(-1)    # view: first 20 entries = rows 0-3
+        self._T = np.empty((5, 5))
+        # hot-path constants (see ekf_model, which is the readable reference)
+        h = self.Ts
+        self._h = h
+        self._hh6 = h * h / 6.0
+        self._hhh24 = h * h * h / 24.0
+        self._a1 = c.a1
+        self._a3 = c.a3
+        self._a4 = c.a4
+        self._a5 = c.a5
+        self._g = c.g
+        self._pp = float(c.p)
+        self._kap = c.a1 + c.a3 * c.a4
+        self._jp = complex(0.0, c.p)
+        self._ddel = self._jp * self._kap
+        self.P = np.diag(np.asarray(p.p0, dtype=float))
+        self._set_state(check_state([0.0] * 5 if x0 is None else x0, 'observer.ekf'))
+
+    def _set_state(self, x) -> None:
+        self.x_hat = list(x)
+        self.i_pred = (x[0], x[1])
+        self.innovation = (0.0, 0.0)
+        self.S = ((self._r1, 0.0), (0.0, self._r2))
+        self.nis = 0.0
+        self.k = 0
+
+    def reset(self, x_hat: Sequence[float], P=None) -> None:
+        """Restart from ``x_hat``; the covariance becomes diag(p_reset) (or ``P`` if given).
+
+        A swapped-in estimate comes from a converged observer, so the cold-start P0 (large
+        flux/speed uncertainty, large early gains) would make the swap bump; p_reset encodes
+        "believed to a fraction of a rad/s". Not in the paper (observer swap).
+        """
+        x = check_state(x_hat, 'observer.ekf')
+        if P is None:
+            self.P = np.diag(np.asarray(self.params.p_reset, dtype=float))
+        else:
+            P = np.array(P, dtype=float)
+            if P.shape != (5, 5) or not np.all(np.isfinite(P)):
+                raise ValueError(f'observer.ekf.P: must be a finite 5x5 matrix, got {P.shape}')
+            self.P = 0.5 * (P + P.T)
+        self._set_state(x)
+
+    def step(self, y_alpha: float, y_beta: float, u_alpha: float, u_beta: float,
+             d_alpha: float = 0.0, d_beta: float = 0.0) -> None:
+        """Predict over [t_{k-1}, t_k] (eq. 35, 36 first line), update with y_k (eq. 36)."""
+        # ---- discrete model and its Jacobian (inlined ekf_model) -----------------------
+        x = self.x_hat
+        h = self._h
+        hh6 = self._hh6
+        hhh24 = self._hhh24
+        a1 = self._a1
+        a3 = self._a3
+        a4 = self._a4
+        kap = self._kap
+        jp = self._jp
+        ddel = self._ddel
+        i0 = complex(x[0], x[1])
+        p0 = complex(x[2], x[3])
+        w = x[4]
+        g = self._g
+        bi = complex(g * u_alpha + d_alpha, g * u_beta + d_beta)
+        beta = complex(self._a5, self._pp * w)
+        tau = a1 + beta
+        delta = beta * kap
+        s0 = 1.0 - hh6 * delta - hhh24 * tau * delta
+        s1 = 0.5 * h + hh6 * tau + hhh24 * (tau * tau - delta)
+        m0 = 1.0 - h * s1 * delta
+        m1 = h * (s0 + s1 * tau)
+        M11 = m0 + m1 * a1
+        m1b = m1 * beta
+        M12 = -a3 * m1b
+        M21 = a4 * m1
+        M22 = m0 + m1b
+        hs1a4 = h * s1 * a4
+        i1 = M11 * i0 + M12 * p0 + h * (s0 + s1 * a1) * bi
+        p1 = M21 * i0 + M22 * p0 + hs1a4 * bi
+        ds0 = -hh6 * ddel - hhh24 * (jp * delta + tau * ddel)
+        ds1 = hh6 * jp + hhh24 * (2.0 * tau * jp - ddel)
+        dm0 = -h * (ds1 * delta + s1 * ddel)
+        dm1 = h * (ds0 + ds1 * tau + s1 * jp)
+        m1jp = m1 * jp
+        dm1b = dm1 * beta
+        di = ((dm0 + dm1 * a1) * i0 - a3 * (dm1b + m1jp) * p0
+              + h * (ds0 + ds1 * a1) * bi)
+        dp = a4 * dm1 * i0 + (dm0 + dm1b + m1jp) * p0 + h * ds1 * a4 * bi
+        # ---- covariance prediction P- = F P F^T + Q ------------------------------------
+        r11 = M11.real
+        i11 = M11.imag
+        r12 = M12.real
+        i12 = M12.imag
+        r21 = M21.real
+        i21 = M21.imag
+        r22 = M22.real
+        i22 = M22.imag
+        self._Fv[:20] = (r11, -i11, r12, -i12, di.real,
+                         i11, r11, i12, r12, di.imag,
+                         r21, -i21, r22, -i22, dp.real,
+                         i21, r21, i22, r22, dp.imag)
+        F = self._F
+        T = self._T
+        np.dot(F, self.P, out=T)
+        P = np.dot(T, F.T)
+        P += self._Q
+        # ---- update with y_k -------------------------------------------------------------
+        PC = P[:, :2].copy()                       # P- C^T (5x2)
+        (s11, s12), (s21, s22) = PC[:2].tolist()
+        s11 += self._r1
+        s22 += self._r2
+        s12 = 0.5 * (s12 + s21)
+        det = s11 * s22 - s12 * s12
+        inv = 1.0 / det
+        si11 = s22 * inv
+        si12 = -s12 * inv
+        si22 = s11 * inv
+        na = y_alpha - i1.real
+        nb = y_beta - i1.imag
+        wa = si11 * na + si12 * nb                 # S^-1 nu
+        wb = si12 * na + si22 * nb
+        K = np.dot(PC, ((si11, si12), (si12, si22)))     # P- C^T S^-1 (5x2)
+        dx = np.dot(PC, (wa, wb)).tolist()               # K nu
+        P -= np.dot(K, PC.T)                             # P- - K S K^T
+        P += P.T
+        P *= 0.5
+        self.P = P
+        self.x_hat = [i1.real + dx[0], i1.imag + dx[1], p1.real + dx[2], p1.imag + dx[3],
+                      w + dx[4]]
+        self.i_pred = (i1.real, i1.imag)
+        self.innovation = (na, nb)
+        self.S = ((s11, s12), (s12, s22))
+        self.nis = na * wa + nb * wb
+        self.k += 1

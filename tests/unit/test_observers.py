@@ -1,0 +1,492 @@
+"""Unit tests of the state observers (paper section 4: LO eq. 31-34, EKF eq. 35-38).
+
+The plant is the project's InductionMotor (RK4, n_sub = 2, Ts = 200 us) driven OPEN LOOP by a
+fixed balanced supply after a direct-on-line (DOL) start: 311 V / 50 Hz (rated), 200 V / 35 Hz,
+and 311 V / -50 Hz (reverse rotation). The observers run on the NOMINAL parameters, which here
+equal the plant's, so every remaining error is the observer's (discretisation, gains, noise).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from imftc_plant.motor import InductionMotor, MotorParams
+from imftc_observers.base import Observer, make_observer
+from imftc_observers.ekf import EKFParams, ExtendedKalmanFilter, ekf_model
+from imftc_observers.luenberger import LOParams, LuenbergerObserver, lo_gains
+
+MOTOR = MotorParams()
+COEF = MOTOR.coefficients()
+TS = 200e-6
+T_START = 0.6          # the DOL start has settled (speed within 0.01 % of its final value)
+T_LOAD = 1.0           # 5 N.m load step (rated torque of the 1 kW machine)
+T_END = 1.6
+K0 = int(round(T_START / TS))
+KL = int(round(T_LOAD / TS))
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+def simulate(V=311.0, f=50.0, T=T_END, t_load=T_LOAD, T_L=5.0, fs=(0.0, 0.0), noise=0.0,
+             seed=0, motor=MOTOR, x0=None, theta0=0.0):
+    """Open-loop plant run. Returns (X, U, Y): X[k] = state at t_{k+1}, produced from X[k-1] by
+    the voltage U[k] held over [t_k, t_{k+1}]; Y[k] = X[k] currents + seeded noise."""
+    plant = InductionMotor(motor, n_sub=2, x0=x0)
+    rng = np.random.default_rng(seed)
+    n = int(round(T / TS))
+    X = np.empty((n, 6))
+    U = np.empty((n, 2))
+    th = theta0
+    dth = 2.0 * math.pi * f * TS
+    for k in range(n):
+        ua, ub = V * math.cos(th), V * math.sin(th)
+        th += dth
+        X[k] = plant.step(ua, ub, T_L if k * TS >= t_load else 0.0, TS, fs[0], fs[1])
+        U[k] = (ua, ub)
+    Y = X[:, :2] + (noise * rng.standard_normal((n, 2)) if noise > 0 else 0.0)
+    return X, U, Y
+
+
+def run(obs: Observer, U, Y, k0, x0, d=(0.0, 0.0), collect=('x',)):
+    """Reset obs to x0 at sample k0 (it then matches X[k0]) and step it to the end."""
+    obs.reset(x0)
+    xs, innov, nis = [], [], []
+    for k in range(k0 + 1, len(Y)):
+        obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1], d[0], d[1])
+        xs.append(obs.x_hat)
+        if 'nu' in collect:
+            innov.append(obs.innovation)
+        if 'nis' in collect:
+            nis.append(obs.nis)
+    return np.array(xs), np.array(innov), np.array(nis)
+
+
+def rel_errors(E, X):
+    """Relative speed and rotor-flux (vector) errors of estimates E against truth X."""
+    we = np.abs(E[:, 4] - X[:, 4]) / np.abs(X[:, 4])
+    fe = np.hypot(E[:, 2] - X[:, 2], E[:, 3] - X[:, 3]) / np.hypot(X[:, 2], X[:, 3])
+    return we, fe
+
+
+def settle_time(err, tol):
+    """Time after which err stays below tol for good (s)."""
+    bad = np.nonzero(err >= tol)[0]
+    return 0.0 if len(bad) == 0 else (bad[-1] + 1) * TS
+
+
+def real_A(omega):
+    """Real 4x4 model matrix of paper eq. 2 at mechanical speed omega (electrical p*omega)."""
+    c, we = COEF, COEF.p * omega
+    return np.array([[c.a1, 0, c.a2, c.a3 * we], [0, c.a1, -c.a3 * we, c.a2],
+                     [c.a4, 0, c.a5, -we], [0, c.a4, we, c.a5]])
+
+
+def match_eigs(a, b):
+    """Max distance between two eigenvalue sets after greedy nearest matching."""
+    b = list(b)
+    worst = 0.0
+    for x in a:
+        j = int(np.argmin([abs(x - y) for y in b]))
+        worst = max(worst, abs(x - b[j]) / max(abs(x), 1e-12))
+        b.pop(j)
+    return worst
+
+
+SCENARIOS = {'311V_50Hz': (311.0, 50.0, 5.0), '200V_35Hz': (200.0, 35.0, 5.0),
+             '311V_-50Hz': (311.0, -50.0, -5.0)}
+_cache = {}
+
+
+def scenario(key):
+    if key not in _cache:
+        V, f, TL = SCENARIOS[key]
+        _cache[key] = simulate(V, f, T_L=TL)
+    return _cache[key]
+
+
+def wrong_start(X, Y, k0, dw):
+    """The convergence test's initial estimate: measured current, ZERO flux, speed off by dw."""
+    return [Y[k0, 0], Y[k0, 1], 0.0, 0.0, X[k0, 4] + dw]
+
+
+# --------------------------------------------------------------------------------------------
+# interface / factory / config
+# --------------------------------------------------------------------------------------------
+def test_make_observer_and_interface():
+    lo = make_observer('lo', MOTOR, TS, None)
+    ekf = make_observer('ekf', MOTOR, TS, {'lo': {'k': 1.5}, 'ekf': {'r': [1e-4, 1e-4]}})
+    assert isinstance(lo, LuenbergerObserver) and isinstance(ekf, ExtendedKalmanFilter)
+    assert (lo.name, ekf.name) == ('lo', 'ekf')
+    assert ekf.params.r == (1e-4, 1e-4)
+    assert make_observer('lo', MOTOR, TS, {'lo': {'k': 1.5}}).params.k == 1.5
+    assert make_observer('lo', MOTOR, TS, {'Kp': 5.0}).params.Kp == 5.0     # flat mapping
+    assert make_observer('lo', MOTOR, TS, LOParams(Ki=1.0)).params.Ki == 1.0
+    for obs in (lo, ekf):
+        assert isinstance(obs, Observer)
+        assert len(obs.x_hat) == 5 and len(obs.i_pred) == 2 and len(obs.innovation) == 2
+        obs.step(0.1, 0.0, 10.0, 0.0)
+        obs.step(0.2, 0.0, 10.0, 0.0, 1.0, -1.0)
+        assert all(math.isfinite(v) for v in obs.x_hat)
+    for bad in ('xyz', 'LO', ''):
+        with pytest.raises(ValueError) as exc:
+            make_observer(bad, MOTOR, TS, None)
+        assert str(exc.value) == f"observer: unknown observer '{bad}' (expected 'lo' or 'ekf')"
+
+
+@pytest.mark.parametrize('name, cfg, key', [
+    ('lo', {'k': 0.0}, 'observer.lo.k'),
+    ('lo', {'Kp': -1.0}, 'observer.lo.Kp'),
+    ('lo', {'Ki': float('nan')}, 'observer.lo.Ki'),
+    ('lo', {'omega_max': 0.0}, 'observer.lo.omega_max'),
+    ('lo', {'kp': 1.0}, 'observer.lo.kp'),
+    ('ekf', {'q': (1.0, 1.0)}, 'observer.ekf.q'),
+    ('ekf', {'q': (1.0, 1.0, 1.0, 1.0, -1.0)}, 'observer.ekf.q'),
+    ('ekf', {'r': (1e-3, 0.0)}, 'observer.ekf.r'),
+    ('ekf', {'p0': (1.0, 1.0, 1.0, 1.0, math.inf)}, 'observer.ekf.p0'),
+    ('ekf', {'p_reset': 'abc'}, 'observer.ekf.p_reset'),
+    ('ekf', {'R': (1.0, 1.0)}, 'observer.ekf.R'),
+])
+def test_config_validation_names_the_key(name, cfg, key):
+    with pytest.raises(ValueError) as exc:
+        make_observer(name, MOTOR, TS, cfg)
+    assert str(exc.value).startswith(key + ':')
+
+
+def test_bad_Ts_and_state_rejected():
+    with pytest.raises(ValueError, match=r'^observer\.Ts:'):
+        make_observer('lo', MOTOR, 0.0, None)
+    obs = make_observer('ekf', MOTOR, TS, None)
+    with pytest.raises(ValueError, match=r'^observer\.ekf\.x_hat:'):
+        obs.reset([0.0, 0.0, 0.0, 0.0])
+
+
+# --------------------------------------------------------------------------------------------
+# LO gain: eigenvalue placement (paper eq. 32-33, corrected)
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize('k', [1.2, 1.5, 2.0, 3.0])
+@pytest.mark.parametrize('omega', [0.0, 10.0, 50.0, 157.0, -100.0, 300.0])
+def test_lo_eigenvalues_are_k_times_motor_poles(k, omega):
+    obs = LuenbergerObserver(MOTOR, TS, LOParams(k=k))
+    K = np.array(obs.gain_matrix(omega))
+    # rotation-invariant structure: each 2x2 block is [[x, -y], [y, x]]
+    for r in (0, 2):
+        assert K[r, 0] == K[r + 1, 1] and K[r, 1] == -K[r + 1, 0]
+    A = real_A(omega)
+    C = np.hstack([np.eye(2), np.zeros((2, 2))])
+    lam = np.linalg.eigvals(A)
+    lam_obs = np.linalg.eigvals(A - K @ C)
+    # exact algebra; 1e-9 relative covers the eigen-solver's rounding on these 4x4 matrices
+    assert match_eigs(lam_obs, k * lam) < 1e-9
+
+
+def test_lo_gain_k1_is_zero_and_discrete_error_poles():
+    k_i, k_phi = lo_gains(COEF, 1.0, 157.0)
+    assert abs(k_i) == 0.0 and abs(k_phi) == 0.0
+    # discrete error map of the implementation: (I - Ts K C) Phi, Phi = d z_k / d z_{k-1}.
+    # Its poles must be exp(Ts k lambda) up to the O((Ts k lambda)^2) of the split
+    # predict/correct form: |Ts k lambda| <= 0.1 here, so a 1 % bound on the pole error
+    # relative to |1 - exp(.)| ~ |Ts k lambda| is well above the expected ~0.5 %... 5 %.
+    for omega in (0.0, 50.0, 157.0):
+        obs = LuenbergerObserver(MOTOR, TS, LOParams(k=2.0))
+        K = np.array(obs.gain_matrix(omega))
+        _, M, _ = ekf_model(COEF, TS, [0, 0, 0, 0, omega], 0, 0)
+        rep = lambda z: np.array([[z.real, -z.imag], [z.imag, z.real]])
+        Phi = np.block([[rep(M[0]), rep(M[1])], [rep(M[2]), rep(M[3])]])
+        C = np.hstack([np.eye(2), np.zeros((2, 2))])
+        zd = np.linalg.eigvals((np.eye(4) - TS * K @ C) @ Phi)
+        zc = np.exp(TS * 2.0 * np.linalg.eigvals(real_A(omega)))
+        worst = max(min(abs(z - w) for w in zd) / abs(1 - z) for z in zc)
+        assert worst < 0.05, worst
+        assert np.all(np.abs(zd) < 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# discretisation
+# --------------------------------------------------------------------------------------------
+def test_open_loop_model_tracks_plant():
+    """Gains zero, started from the true state: 0.2 s at 311 V / 50 Hz, relative flux error
+    < 0.5 % (brief). RK4-equivalent map: ~5e-7 measured. Forward Euler, for contrast, drifts
+    by ~12 % (the rotation term p*omega*Ts = 0.063 rad/step adds ~2e-3 amplitude growth per
+    step, comparable to the flux decay Ts/Tr = 2.4e-3), which shows the test can fail."""
+    X, U, Y = scenario('311V_50Hz')
+    n = int(round(0.2 / TS))
+    lo = LuenbergerObserver(MOTOR, TS, LOParams(k=1.0, Kp=0.0, Ki=0.0))
+    E, _, _ = run(lo, U[:K0 + n + 1], Y[:K0 + n + 1], K0, X[K0, :5])
+    Xt = X[K0 + 1:K0 + n + 1]
+    assert np.all(E[:, 4] == X[K0, 4])             # speed held: open loop
+    _, fe = rel_errors(E, Xt)
+    assert fe.max() < 0.005
+    assert fe.max() < 1e-5                          # what RK4 actually achieves (margin 20x)
+    # the EKF's mean prediction (same map, Cayley-Hamilton closed form)
+    x = list(X[K0, :5])
+    err = 0.0
+    for j in range(n):
+        k = K0 + 1 + j
+        x, _, _ = ekf_model(COEF, TS, x, U[k, 0], U[k, 1], jacobian=False)
+        err = max(err, math.hypot(x[2] - X[k, 2], x[3] - X[k, 3]) / math.hypot(X[k, 2], X[k, 3]))
+    assert err < 1e-5
+    # forward Euler for contrast
+    c = COEF
+    i, p = complex(*X[K0, :2]), complex(*X[K0, 2:4])
+    beta = complex(c.a5, c.p * X[K0, 4])
+    eu = 0.0
+    for j in range(n):
+        k = K0 + 1 + j
+        di = c.a1 * i - c.a3 * beta * p + c.g * complex(*U[k])
+        dp = c.a4 * i + beta * p
+        i, p = i + TS * di, p + TS * dp
+        eu = max(eu, abs(p - complex(*X[k, 2:4])) / abs(complex(*X[k, 2:4])))
+    assert eu > 0.05
+
+
+def test_ekf_jacobian_matches_finite_differences():
+    x = [1.3, -0.6, 0.55, 0.62, 140.0]
+    xn, M, dz = ekf_model(COEF, TS, x, 250.0, -120.0, 30.0, -40.0)
+    rep = lambda z: [[z.real, -z.imag], [z.imag, z.real]]
+    F = np.eye(5)
+    F[:4, :4] = np.block([[rep(M[0]), rep(M[1])], [rep(M[2]), rep(M[3])]])
+    F[:4, 4] = [dz[0].real, dz[0].imag, dz[1].real, dz[1].imag]
+    Fd = np.empty((5, 5))
+    for j in range(5):
+        h = 1e-6 * max(1.0, abs(x[j]))
+        xp, xm = list(x), list(x)
+        xp[j] += h
+        xm[j] -= h
+        fp = ekf_model(COEF, TS, xp, 250.0, -120.0, 30.0, -40.0, jacobian=False)[0]
+        fm = ekf_model(COEF, TS, xm, 250.0, -120.0, 30.0, -40.0, jacobian=False)[0]
+        Fd[:, j] = (np.array(fp) - np.array(fm)) / (2 * h)
+    # central differences: truncation ~h^2 * f''' and rounding ~1e-16/h -> ~1e-9 absolute
+    assert np.max(np.abs(F - Fd)) < 1e-7
+    # and the LO's Horner-form prediction is the same map
+    lo = LuenbergerObserver(MOTOR, TS, LOParams(k=1.0, Kp=0.0, Ki=0.0), x0=x)
+    lo.step(0.0, 0.0, 250.0, -120.0, 30.0, -40.0)
+    assert lo.i_pred == pytest.approx(xn[:2], rel=1e-12, abs=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# convergence from a wrong initial state, steady state under load
+# --------------------------------------------------------------------------------------------
+# Stated convergence times (speed error < 1 % AND flux error < 2 % for good), measured:
+# LO (k = 2): 0.11 s at 50 Hz, 0.15 s at 35 Hz -- set by the slow observer pole
+#   k * Re(lambda_slow) = 2 * (-18 /s) at 50 Hz, i.e. ln(50)/36 = 0.11 s for the flux;
+# EKF: 0.015 s (50 Hz), 0.017 s (35 Hz) -- the large P0 gives high early gains.
+CONVERGENCE_BOUND = {'lo': 0.20, 'ekf': 0.05}
+
+
+@pytest.mark.parametrize('key', list(SCENARIOS))
+@pytest.mark.parametrize('name', ['lo', 'ekf'])
+@pytest.mark.parametrize('dw', [30.0, -30.0])
+def test_convergence_from_wrong_state_and_load_step(key, name, dw):
+    X, U, Y = scenario(key)
+    obs = make_observer(name, MOTOR, TS, None)
+    if name == 'ekf':          # cold start: the configured P0, not the swap covariance
+        obs.reset(wrong_start(X, Y, K0, dw), P=np.diag(obs.params.p0))
+        E, _, _ = run_from_current(obs, U, Y, K0)
+    else:
+        E, _, _ = run(obs, U, Y, K0, wrong_start(X, Y, K0, dw))
+    Xt = X[K0 + 1:]
+    we, fe = rel_errors(E, Xt)
+    n_pre = KL - K0 - 1                          # samples before the load step
+    t_conv = max(settle_time(we[:n_pre], 0.01), settle_time(fe[:n_pre], 0.02))
+    print(f'{name} {key} dw={dw:+.0f}: converged (1 % speed, 2 % flux) in {t_conv * 1e3:.1f} ms')
+    assert t_conv < CONVERGENCE_BOUND[name]
+    # load step (5 N.m at 1.0 s): the transient error stays small ("rides through") ...
+    assert we[n_pre:].max() < 0.03
+    # ... and the steady state under load (last 0.3 s) is within 1 % (measured ~1e-5: the
+    # model is exact here, so 1 % is the brief's bound, with a wide margin)
+    ss = slice(len(we) - int(0.3 / TS), None)
+    assert we[ss].max() < 0.01
+    assert fe[ss].max() < 0.01
+
+
+def run_from_current(obs, U, Y, k0):
+    """Like run() but without reset (the caller has already set the initial state)."""
+    xs = []
+    for k in range(k0 + 1, len(Y)):
+        obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+        xs.append(obs.x_hat)
+    return np.array(xs), None, None
+
+
+def test_lo_speed_loop_alone_is_fast():
+    """With the true flux, a 30 rad/s speed offset is removed by the PI adaptation within tens
+    of ms (measured ~12 ms to 1 %, ~30 ms to 0.1 %)."""
+    X, U, Y = scenario('311V_50Hz')
+    x0 = list(X[K0, :5])
+    x0[4] += 30.0
+    E, _, _ = run(make_observer('lo', MOTOR, TS, None), U, Y, K0, x0)
+    we, _ = rel_errors(E, X[K0 + 1:])
+    assert settle_time(we[:KL - K0 - 1], 0.01) < 0.03
+    assert settle_time(we[:KL - K0 - 1], 0.001) < 0.06
+
+
+# --------------------------------------------------------------------------------------------
+# EKF consistency (NIS)
+# --------------------------------------------------------------------------------------------
+def test_ekf_nis_consistent():
+    """Seeded white noise sigma = 0.05 A on both currents, R = sigma^2, default Q.
+
+    For a consistent filter nu_k^T S_k^-1 nu_k ~ chi2(2) (mean 2, variance 4), independent
+    over k, so N * mean(NIS) ~ chi2(2N). With N = 4000 the 99.9 % band of mean(NIS) is
+    [1.90, 2.10] (Wilson-Hilferty, computed below). The plant has NO process noise while Q > 0
+    (Q models parameter drift and load steps), so the filter is conservative by design and its
+    expected NIS is slightly below 2 (measured ~1.9); the linearisation also correlates the
+    innovations slightly. We therefore accept [1.6, 2.4] (+-20 %, i.e. ~9 sigma of the iid
+    statistic), which still rejects a mis-scaled R: R = 4 sigma^2 gives ~0.5, R = sigma^2 / 4
+    gives ~5 (checked below). Tail check: P(chi2(2) > 5.991) = 5 %; accepted [3 %, 7 %]
+    (binomial std for N = 4000 is 0.34 %)."""
+    sigma = 0.05
+    X, U, Y = simulate(noise=sigma, seed=1234, t_load=math.inf, T=T_START + 0.9)
+    burn = int(round(0.1 / TS))
+    N = 4000
+
+    def mean_nis(r):
+        ekf = make_observer('ekf', MOTOR, TS, {'r': (r, r)})
+        _, _, nis = run(ekf, U, Y, K0, X[K0, :5], collect=('x', 'nis'))
+        return nis[burn:burn + N]
+
+    nis = mean_nis(sigma ** 2)
+    assert len(nis) == N
+    z = 3.29                           # two-sided 99.9 %
+    nu = 2 * N
+    lo_b = nu * (1 - 2 / (9 * nu) - z * math.sqrt(2 / (9 * nu))) ** 3 / N
+    hi_b = nu * (1 - 2 / (9 * nu) + z * math.sqrt(2 / (9 * nu))) ** 3 / N
+    print(f'mean NIS {nis.mean():.3f} (iid 99.9 % band [{lo_b:.3f}, {hi_b:.3f}]), '
+          f'tail {np.mean(nis > 5.991) * 100:.2f} %')
+    assert 1.6 <= nis.mean() <= 2.4
+    assert 0.03 <= np.mean(nis > 5.991) <= 0.07
+    assert mean_nis(4 * sigma ** 2).mean() < 1.6          # R too large -> rejected
+    assert mean_nis(sigma ** 2 / 4).mean() > 2.4          # R too small -> rejected
+    # S exposed, 2x2 symmetric positive definite
+    ekf = make_observer('ekf', MOTOR, TS, {'r': (sigma ** 2, sigma ** 2)})
+    run(ekf, U[:K0 + 100], Y[:K0 + 100], K0, X[K0, :5])
+    (s11, s12), (s21, s22) = ekf.S
+    assert s12 == s21 and s11 > sigma ** 2 and s22 > sigma ** 2 and s11 * s22 > s12 * s12
+
+
+# --------------------------------------------------------------------------------------------
+# bumpless reset / observer swap
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize('src, dst', [('lo', 'ekf'), ('ekf', 'lo'), ('lo', 'lo'), ('ekf', 'ekf')])
+def test_reset_is_bumpless(src, dst):
+    """Run `src` from the true state; at 0.3 s (steady) a FRESH `dst` is reset to src.x_hat and
+    continues. x_hat equals the given state exactly, and the following estimates are
+    continuous: the step-to-step change of omega right after the swap is no larger than the
+    running observers' own step-to-step changes (+0.05 rad/s) and the flux does not move more
+    than 0.1 % per step."""
+    sigma = 0.01
+    X, U, Y = simulate(noise=sigma, seed=77, t_load=math.inf, T=T_START + 0.5)
+    a = make_observer(src, MOTOR, TS, None)
+    a.reset(X[K0, :5])
+    ks = K0 + int(0.3 / TS)
+    w_a = []
+    for k in range(K0 + 1, ks + 1):
+        a.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+        w_a.append(a.x_hat[4])
+    given = list(a.x_hat)
+    b = make_observer(dst, MOTOR, TS, None)
+    b.reset(given)
+    assert b.x_hat == given
+    w_b = [given[4]]
+    flux = [b.flux_hat]
+    for k in range(ks + 1, ks + 200):
+        b.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+        w_b.append(b.x_hat[4])
+        flux.append(b.flux_hat)
+    jump_b = np.abs(np.diff(w_b[:20])).max()
+    # reference: step-to-step variation of a running observer of type dst
+    ref = make_observer(dst, MOTOR, TS, None)
+    ref.reset(X[K0, :5])
+    w_r = []
+    for k in range(K0 + 1, ks + 200):
+        ref.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+        w_r.append(ref.x_hat[4])
+    run_var = np.abs(np.diff(w_r[-400:])).max()
+    assert jump_b <= run_var + 0.05, (jump_b, run_var)
+    assert np.abs(np.diff(flux)).max() / flux[0] < 1e-3
+    assert abs(w_b[-1] - X[ks + 198, 4]) / X[ks + 198, 4] < 0.01
+
+
+def test_lo_reset_sets_integrator():
+    lo = make_observer('lo', MOTOR, TS, None)
+    lo.reset([1.0, 2.0, 0.5, -0.5, 123.0])
+    assert lo.integral_state == 123.0 and lo.x_hat[4] == 123.0
+
+
+# --------------------------------------------------------------------------------------------
+# known disturbance input d (FTC fault estimate, paper eq. 1 / 43)
+# --------------------------------------------------------------------------------------------
+def test_disturbance_input():
+    """Plant with a constant eq. 1 fault f_s = (50, -30) A/s (a DC current component of ~2 A
+    through Rs; = a 3.3 V voltage error), noise sigma = 0.01 A. Given d = f_s the observer model
+    matches the plant: the innovation is at the noise level (rms < 1.3 sigma: the LO's
+    prediction adds its own estimation error, measured 1.17 sigma; the EKF 1.06 sigma; mean
+    < 0.2 sigma, vs. the standard error sigma/sqrt(N) = 2e-4 A). Without d the innovation
+    carries the fault: |mean| > sigma (measured LO ~0.8 A, EKF ~0.03 A -- the EKF absorbs
+    most of it in biased flux/speed, which is why the FTC needs eq. 42, not just the residual).
+
+    The plant's inertia is 100x nominal (EV: vehicle inertia referred to the shaft; the
+    observers do not use J): with the nominal J the DC current's 50 Hz torque ripple makes a
+    ~2.6 rad/s speed ripple that the observers' speed models (constant speed per step) cannot
+    follow, which would mask the d path under test."""
+    sigma = 0.01
+    fs = (50.0, -30.0)
+    X0, _, _ = scenario('311V_50Hz')
+    x0 = list(X0[K0])
+    theta0 = 2 * math.pi * 50.0 * TS * (K0 + 1)           # continue the supply phase
+    heavy = MotorParams(J=100 * MOTOR.J)
+    X, U, Y = simulate(T=0.6, t_load=math.inf, fs=fs, noise=sigma, seed=5, motor=heavy,
+                       x0=x0, theta0=theta0)
+    ev = slice(int(0.3 / TS), None)       # after the DC transient
+    for name in ('lo', 'ekf'):
+        cfg = {'ekf': {'r': (sigma ** 2, sigma ** 2)}}
+        res = {}
+        for with_d in (True, False):
+            obs = make_observer(name, MOTOR, TS, cfg)
+            d = fs if with_d else (0.0, 0.0)
+            _, nu, _ = run(obs, U, Y, 0, X[0, :5], d=d, collect=('x', 'nu'))
+            res[with_d] = nu[ev]
+        rms = np.sqrt(np.mean(res[True] ** 2, axis=0))
+        print(f'{name}: innovation rms with d {rms / sigma} sigma, mean without d '
+              f'{res[False].mean(axis=0)} A')
+        assert np.all(rms < 1.3 * sigma)
+        assert np.all(np.abs(res[True].mean(axis=0)) < 0.2 * sigma)
+        assert np.linalg.norm(res[False].mean(axis=0)) > sigma
+
+
+# --------------------------------------------------------------------------------------------
+# determinism and speed
+# --------------------------------------------------------------------------------------------
+def test_deterministic_bitwise():
+    X, U, Y = simulate(noise=0.02, seed=9, t_load=math.inf, T=T_START + 0.05)
+    for name in ('lo', 'ekf'):
+        runs = [run(make_observer(name, MOTOR, TS, None), U, Y, K0, X[K0, :5])[0]
+                for _ in range(2)]
+        assert np.array_equal(runs[0], runs[1])
+
+
+def test_step_time():
+    """Per-step cost (the closed loop must reach >= 20k steps/s): brief targets <= 8 us (LO)
+    and <= 25 us (EKF); asserted with 2x slack for slow/loaded CI machines."""
+    X, U, Y = scenario('311V_50Hz')
+    n = 20000
+    res = {}
+    for name in ('lo', 'ekf'):
+        obs = make_observer(name, MOTOR, TS, None)
+        obs.reset(X[K0, :5])
+        yl, ul = Y[K0 + 1:K0 + 1 + n].tolist(), U[K0 + 1:K0 + 1 + n].tolist()
+        best = math.inf
+        for _ in range(3):
+            obs.reset(X[K0, :5])
+            t0 = time.perf_counter()
+            for (ya, yb), (ua, ub) in zip(yl, ul):
+                obs.step(ya, yb, ua, ub)
+            best = min(best, (time.perf_counter() - t0) / len(yl))
+        res[name] = best * 1e6
+    print(f"us/step: LO {res['lo']:.2f}, EKF {res['ekf']:.2f}")
+    assert res['lo'] < 16.0
+    assert res['ekf'] < 50.0

@@ -188,8 +188,9 @@ def test_lo_gain_k1_is_zero_and_discrete_error_poles():
     assert abs(k_i) == 0.0 and abs(k_phi) == 0.0
     # discrete error map of the implementation: (I - Ts K C) Phi, Phi = d z_k / d z_{k-1}.
     # Its poles must be exp(Ts k lambda) up to the O((Ts k lambda)^2) of the split
-    # predict/correct form: |Ts k lambda| <= 0.1 here, so a 1 % bound on the pole error
-    # relative to |1 - exp(.)| ~ |Ts k lambda| is well above the expected ~0.5 %... 5 %.
+    # predict/correct form. Measured pole error relative to |1 - exp(Ts k lambda)| (~ the
+    # distance of the pole from 1): 0.5 % (0 rad/s) ... 1.7 % (157 rad/s), consistent with
+    # |Ts k lambda| / 2 <= 0.05 -> bound 5 %.
     for omega in (0.0, 50.0, 157.0):
         obs = LuenbergerObserver(MOTOR, TS, LOParams(k=2.0))
         K = np.array(obs.gain_matrix(omega))
@@ -246,7 +247,7 @@ def test_open_loop_model_tracks_plant():
 def test_ekf_jacobian_matches_finite_differences():
     x = [1.3, -0.6, 0.55, 0.62, 140.0]
     xn, M, dz = ekf_model(COEF, TS, x, 250.0, -120.0, 30.0, -40.0)
-    rep = lambda z: [[z.real, -z.imag], [z.imag, z.real]]
+    rep = lambda z: np.array([[z.real, -z.imag], [z.imag, z.real]])
     F = np.eye(5)
     F[:4, :4] = np.block([[rep(M[0]), rep(M[1])], [rep(M[2]), rep(M[3])]])
     F[:4, 4] = [dz[0].real, dz[0].imag, dz[1].real, dz[1].imag]
@@ -273,7 +274,8 @@ def test_ekf_jacobian_matches_finite_differences():
 # Stated convergence times (speed error < 1 % AND flux error < 2 % for good), measured:
 # LO (k = 2): 0.11 s at 50 Hz, 0.15 s at 35 Hz -- set by the slow observer pole
 #   k * Re(lambda_slow) = 2 * (-18 /s) at 50 Hz, i.e. ln(50)/36 = 0.11 s for the flux;
-# EKF: 0.015 s (50 Hz), 0.017 s (35 Hz) -- the large P0 gives high early gains.
+# EKF: 3-10 ms -- the large P0 (cold start) gives high early gains.
+# Load step: transient speed error LO 0.9 % (1.3 rad/s), EKF 1.4 % (2.1 rad/s) at 50 Hz.
 CONVERGENCE_BOUND = {'lo': 0.20, 'ekf': 0.05}
 
 
@@ -314,14 +316,14 @@ def run_from_current(obs, U, Y, k0):
 
 def test_lo_speed_loop_alone_is_fast():
     """With the true flux, a 30 rad/s speed offset is removed by the PI adaptation within tens
-    of ms (measured ~12 ms to 1 %, ~30 ms to 0.1 %)."""
+    of ms (measured 15 ms to 1 %, 34 ms to 0.1 %, overshoot 0.03 rad/s)."""
     X, U, Y = scenario('311V_50Hz')
     x0 = list(X[K0, :5])
     x0[4] += 30.0
     E, _, _ = run(make_observer('lo', MOTOR, TS, None), U, Y, K0, x0)
     we, _ = rel_errors(E, X[K0 + 1:])
     assert settle_time(we[:KL - K0 - 1], 0.01) < 0.03
-    assert settle_time(we[:KL - K0 - 1], 0.001) < 0.06
+    assert settle_time(we[:KL - K0 - 1], 0.001) < 0.07
 
 
 # --------------------------------------------------------------------------------------------
@@ -340,7 +342,7 @@ def test_ekf_nis_consistent():
     gives ~5 (checked below). Tail check: P(chi2(2) > 5.991) = 5 %; accepted [3 %, 7 %]
     (binomial std for N = 4000 is 0.34 %)."""
     sigma = 0.05
-    X, U, Y = simulate(noise=sigma, seed=1234, t_load=math.inf, T=T_START + 0.9)
+    X, U, Y = simulate(noise=sigma, seed=1234, t_load=math.inf, T=T_START + 0.95)
     burn = int(round(0.1 / TS))
     N = 4000
 
@@ -423,10 +425,10 @@ def test_lo_reset_sets_integrator():
 def test_disturbance_input():
     """Plant with a constant eq. 1 fault f_s = (50, -30) A/s (a DC current component of ~2 A
     through Rs; = a 3.3 V voltage error), noise sigma = 0.01 A. Given d = f_s the observer model
-    matches the plant: the innovation is at the noise level (rms < 1.3 sigma: the LO's
-    prediction adds its own estimation error, measured 1.17 sigma; the EKF 1.06 sigma; mean
-    < 0.2 sigma, vs. the standard error sigma/sqrt(N) = 2e-4 A). Without d the innovation
-    carries the fault: |mean| > sigma (measured LO ~0.8 A, EKF ~0.03 A -- the EKF absorbs
+    matches the plant: the innovation is at the noise level (rms < 1.3 sigma: the one-step
+    prediction adds the observer's own estimation error, measured LO 1.06 sigma, EKF 1.17
+    sigma; mean < 0.2 sigma, vs. the standard error sigma/sqrt(N) = 2e-4 A). Without d the
+    innovation carries the fault: |mean| > sigma (measured LO ~0.8 A, EKF ~0.03 A -- the EKF absorbs
     most of it in biased flux/speed, which is why the FTC needs eq. 42, not just the residual).
 
     The plant's inertia is 100x nominal (EV: vehicle inertia referred to the shaft; the

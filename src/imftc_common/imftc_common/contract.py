@@ -94,9 +94,14 @@ ALL_TOPICS = (CLOCK, MOTOR_STATE, CURRENT_MEASURED, FAULT_TRUTH, ESTIMATE, VOLTA
               REFERENCE, LOAD_TORQUE, EV_STATE)
 BY_NAME = {t.name: t for t in ALL_TOPICS}
 
-# Control topics (not recorded as data): the run's start barrier and the observer swap.
-CONTROL_SWAP = '/observer/active'   # std_msgs/String (published by the swap tool, latched)
 OBSERVER_NAMES = ('lo', 'ekf')
+
+# Control topic (not recorded): the observer hand-over of a runtime swap. The observer being
+# deactivated publishes its last estimate and the first step it did NOT compute (next_step);
+# the observer being activated starts there from that estimate (bumpless). frame_id = old name.
+HANDOVER = Topic(
+    '/observer/handover', 'sensor_msgs/msg/JointState', 'joint_state',
+    ESTIMATE.fields + ('next_step',), 'last estimate of the deactivated observer')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -294,7 +299,7 @@ class ClockCodec:
 
 def codec(topic: Topic):
     """The codec of a topic (observer estimates: a decoder accepting every observer name)."""
-    if topic is ESTIMATE:
+    if topic is ESTIMATE or topic is HANDOVER:
         return JointStateAnyFrame(topic.fields, OBSERVER_NAMES)
     if topic.kind == 'joint_state':
         return JointStateCodec(topic.fields)

@@ -20,12 +20,13 @@ class DriveController:
 
     def __init__(self, motor, Ts: float, iolc: IOLCParams, ftc: FTCParams):
         self.iolc = IOLC(motor, Ts, iolc)
-        self.ftc = FaultTolerance(ftc, Ts, motor.coefficients().g)
+        self.ftc = FaultTolerance(ftc, Ts, motor.coefficients())
         self.u_max = iolc.Vdc / math.sqrt(3.0)
 
     def step(self, x_hat, i_pred, y, ref):
-        """x_hat: 5 estimated states at t_k; i_pred: a-priori current; y: raw measured current."""
-        ftc = self.ftc.step(y[0], y[1], i_pred[0], i_pred[1])
+        """x_hat: 5 estimated states at t_k; i_pred: the observer's a-priori current (recorded,
+        not used: see FaultTolerance); y: raw measured current."""
+        ftc = self.ftc.step(y[0], y[1], x_hat)
         u_a, u_b = self.iolc.step(x_hat, ref)
         u_a += ftc.u_ad[0]
         u_b += ftc.u_ad[1]
@@ -34,6 +35,7 @@ class DriveController:
             s = self.u_max / mag
             u_a *= s
             u_b *= s
+        ftc.hold(x_hat, u_a, u_b)
         return u_a, u_b
 
     def ftc_values(self):

@@ -95,7 +95,7 @@ def steady_state_gain(Phi, Theta, q: float, r: float, iters: int = 20000, tol: f
     Q = q * np.eye(n)
     H = Theta.reshape(1, n)
     for _ in range(iters):
-        S = float(H @ P @ H.T) + r
+        S = float((H @ P @ H.T)[0, 0]) + r
         K = (P @ H.T) / S
         Pu = P - K @ H @ P
         Pn = Phi @ Pu @ Phi.T + Q
@@ -103,7 +103,7 @@ def steady_state_gain(Phi, Theta, q: float, r: float, iters: int = 20000, tol: f
             P = Pn
             break
         P = Pn
-    S = float(H @ P @ H.T) + r
+    S = float((H @ P @ H.T)[0, 0]) + r
     return (P @ H.T / S).ravel()
 
 
@@ -135,15 +135,33 @@ class HarmonicFaultEstimator:
 class FaultTolerance:
     """Residual (eq. 39), latched detection, reconstruction (eq. 41-42) and reconfiguration (eq. 43).
 
-    One step per sample, after the observer: ``step(y, i_pred, g)`` returns the correction for the
-    next sample. ``g = 1/(sigma Ls)`` is the input gain of the current dynamics (eq. 5).
+    The residual compares the measured current with a *current model*: the stator-current
+    equations of eq. 2 (rows 1-2), driven by the voltage actually applied and by the observer's
+    rotor-flux and speed estimates, integrated exactly over each period (they are linear in i_s
+    with the flux, speed and voltage held). Why not the observer's own current estimate: an
+    observer that corrects its current with the measurement follows a slowly varying additive
+    sensor fault, so its innovation only shows the fault's change over one sample; fed back
+    as a measurement correction that innovation carries no information about the fault itself
+    (the loop has a neutral fixed point and drifts - measured). The stator current dynamics are
+    fast and stable (a1 ~ -97 1/s) and their parameters are the best known of the machine, so
+    the model reproduces the true current within ~0.02 A in healthy operation.
+
+    * sensor faults: the model runs open loop from its own previous value (never from the
+      measurement), so y - i_model = sensor fault + model error;
+    * dynamics faults: the model makes the one-step prediction from the (corrected) measured
+      current of the previous sample with the disturbance d already compensated, so
+      (y - i_model)/Ts is what the model still misses of f_s.
     """
 
-    def __init__(self, params: FTCParams, Ts: float, g: float):
+    def __init__(self, params: FTCParams, Ts: float, coeffs):
         params.validate()
         self.params = params
         self.Ts = Ts
-        self.g = g
+        self.c = coeffs
+        self.g = coeffs.g
+        # exact ZOH discretisation of di/dt = a1 i + w (w held): i+ = Ad i + Bd w
+        self.Ad = math.exp(coeffs.a1 * Ts)
+        self.Bd = (self.Ad - 1.0) / coeffs.a1
         self.estimator = HarmonicFaultEstimator(params, Ts)
         self.reset()
 
@@ -152,26 +170,56 @@ class FaultTolerance:
         self.count = 0
         self.detected = False
         self.residual = 0.0
+        self.i_model = (0.0, 0.0)
+        self._w = (0.0, 0.0)         # voltage + disturbance forcing over the period (A/s)
+        self._x_prev = None          # estimate at the start of the period
+        self._y_prev = (0.0, 0.0)
         self.f_hat = (0.0, 0.0)      # sensor-fault estimate at t_k
         self.f_next = (0.0, 0.0)     # predicted sensor fault at t_k+1 (measurement correction)
         self.d_next = (0.0, 0.0)     # dynamics-fault estimate for [t_k, t_k+1] (A/s)
         self.u_ad = (0.0, 0.0)       # eq. 43 additional voltage for [t_k, t_k+1]
 
-    def step(self, y_a: float, y_b: float, ip_a: float, ip_b: float):
-        """Advance one sample. y: raw measured current at t_k; ip: observer's a-priori prediction."""
-        r_a = y_a - ip_a
-        r_b = y_b - ip_b
+    def _emf(self, x):
+        """Flux/speed part of eq. 2 rows 1-2: a2 phi_r + a3 p omega J phi_r (A/s)."""
+        c = self.c
+        w_e = c.p * x[4]
+        return (c.a2 * x[2] + c.a3 * w_e * x[3], c.a2 * x[3] - c.a3 * w_e * x[2])
+
+    def step(self, y_a: float, y_b: float, x_hat):
+        """Advance one sample with the raw measured current y at t_k and the estimate at t_k.
+
+        The flux rotates by p*omega*Ts per period (0.056 rad at 140 rad/s, Ts = 200 us): holding
+        the estimate of t_k-1 over the period would bias the model by ~0.3 A, so the back-EMF is
+        averaged over the two ends of the period (trapezoid, second order); the voltage is
+        exactly held (ZOH, as the inverter applies it).
+        """
+        sensor = self.params.fault_class == 'sensor'
+        Ad, Bd = self.Ad, self.Bd
+        e1 = self._emf(x_hat)
+        e0 = self._emf(self._x_prev) if self._x_prev is not None else e1
+        w_a = self._w[0] + 0.5 * (e0[0] + e1[0])
+        w_b = self._w[1] + 0.5 * (e0[1] + e1[1])
+        if sensor:
+            m_a = Ad * self.i_model[0] + Bd * w_a
+            m_b = Ad * self.i_model[1] + Bd * w_b
+        else:
+            m_a = Ad * self._y_prev[0] + Bd * w_a
+            m_b = Ad * self._y_prev[1] + Bd * w_b
+        self.i_model = (m_a, m_b)
+        r_a = y_a - m_a
+        r_b = y_b - m_b
         self.residual = abs(r_a) + abs(r_b)                      # eq. 39
         if not self.detected:
             self.count = self.count + 1 if self.residual > self.params.threshold else 0
             self.detected = self.count >= self.params.n_confirm
         active = self.params.enabled and self.detected
-        if self.params.fault_class == 'sensor':
+        if sensor:
             fa, fb, na, nb = self.estimator.step(r_a, r_b)
             self.f_hat = (fa, fb)
             self.f_next = (na, nb) if active else (0.0, 0.0)
+            self._y_prev = (y_a - self.f_next[0], y_b - self.f_next[1])
         else:
-            d_a, d_b = self.d_next                               # what the observer used
+            d_a, d_b = self.d_next                               # what the plant model used
             fa, fb, na, nb = self.estimator.step(d_a + r_a / self.Ts, d_b + r_b / self.Ts)
             self.f_hat = (fa, fb)
             if active:
@@ -180,4 +228,13 @@ class FaultTolerance:
             else:
                 self.d_next = (0.0, 0.0)
                 self.u_ad = (0.0, 0.0)
+            self._y_prev = (y_a, y_b)
         return self
+
+    def hold(self, x_hat, u_a: float, u_b: float) -> None:
+        """Remember what acts over [t_k, t_k+1]: the voltage applied (eq. 43 part included),
+        the disturbance the model assumes (d_next, dynamics mode) and the estimate at t_k."""
+        g = self.c.g
+        d_a, d_b = self.d_next
+        self._w = (g * u_a + d_a, g * u_b + d_b)
+        self._x_prev = x_hat

@@ -55,14 +55,22 @@ __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
 class EKFParams:
     """EKF configuration (``observer.ekf.*``), all diagonal, per-sample (discrete) covariances.
 
+    Values are per sample at the configured Ts (200 us for the defaults); rescale if Ts
+    changes (q ~ Ts for a random walk).
+
     q: process noise [i_a, i_b (A^2), phi_a, phi_b (Wb^2), omega ((rad/s)^2)] per step.
-       q_omega sets the speed random walk: the load steps of the EV (5 N.m / J = 1400 rad/s^2,
-       0.3 rad/s per 200 us step) must be trackable; q_i, q_phi cover model error (Rs/Rr
-       drift, discretisation, inverter).
-    r: measurement noise variance of i_a, i_b (A^2); set to sigma^2 of the current sensor.
-    p0: initial covariance diagonal (cold start, e.g. zero flux and an unknown speed).
+       q_omega = 0.05 = (0.22 rad/s)^2 per step, i.e. a speed random walk whose one-step
+       spread is of the order of the rated-torque acceleration (5 N.m / J = 1430 rad/s^2 ->
+       0.29 rad/s per step): a 5 N.m load step gives a 2.1 rad/s transient error, 0.03 A
+       current noise ~0.3 rad/s rms speed noise (q_omega = 0.01: 3.2 rad/s, 0.16 rad/s).
+       q_i = 1e-5 A^2 (3 mA per step) is the one-step current-model error of the paper's
+       +50 % Rs/Rr change (~20 A/s * Ts = 4 mA); q_phi = 1e-8 Wb^2 (flux-model drift).
+    r: measurement noise variance of i_a, i_b (A^2); set to sigma^2 of the current sensor
+       (default (0.032 A)^2). With sigma^2 << q_i the filter is conservative (NIS < 2).
+    p0: initial covariance diagonal (cold start: current 1 A, flux 1 Wb, speed 32 rad/s std).
     p_reset: covariance diagonal installed by reset() (bumpless swap from another observer's
-       converged estimate: that estimate is believed to within a fraction of a rad/s).
+       converged estimate, believed to ~1 rad/s / 3 mWb): with p0 instead, a fresh EKF
+       reset to a good estimate jumps by ~5 rad/s in its first steps; with p_reset ~0.16.
     """
 
     q: Tuple[float, ...] = (1.0e-5, 1.0e-5, 1.0e-8, 1.0e-8, 5.0e-2)

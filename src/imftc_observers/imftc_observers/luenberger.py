@@ -77,9 +77,9 @@ prediction is then corrected with the measurement at t_k::
     omega_hat_k = Kp eps_k + I_k,   I_k = I_{k-1} + Ki Ts eps_k,   eps_k from e_k and phi_pred
 
 The error dynamics are then (I - Ts K_L C) Phi = I + Ts (A - K_L C) + O(Ts^2): the continuous
-poles k*lambda(A) map to exp(k lambda Ts) up to O((k lambda Ts)^2) (|k lambda Ts| < 0.1 at
-157 rad/s and Ts = 200 us; checked in the tests). omega_hat and the integrator are clamped to
-+-omega_max (anti-windup; not in the paper).
+poles k*lambda(A) map to exp(k lambda Ts) up to O((k lambda Ts)^2) (|k lambda Ts| = 0.13 for
+k = 2 at 157 rad/s and Ts = 200 us; pole error 0.5-1.7 %, checked in the tests). omega_hat and
+the integrator are clamped to +-omega_max (anti-windup; not in the paper).
 """
 from __future__ import annotations
 
@@ -96,12 +96,19 @@ __all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
 class LOParams:
     """Luenberger-observer configuration (``observer.lo.*``).
 
-    k: observer poles = k x motor poles (eq. 33). k = 1.5 speeds the slow (rotor) pole up by
-       1.5 while keeping the gains (hence the measurement-noise gain) moderate.
+    k: observer poles = k x motor poles (eq. 33). The slow (rotor-flux) motor pole is only
+       -18 /s at 50 Hz (-11 /s at 35 Hz), so the flux error of a cold start decays with
+       k*18 /s: k = 2 halves the convergence time of k = 1.5 (0.11 s vs 0.21 s to 1 % speed
+       and 2 % flux at 50 Hz) with still small gains (|Ts K_L| < 0.07 at 157 rad/s) and flux
+       noise (5e-4 Wb rms for 0.05 A current noise). Larger k (2.5, 3) converges faster but
+       worsens the speed transient at a load step (3.4 / 4.9 rad/s vs 1.3 rad/s).
     Kp, Ki: speed-adaptation PI gains on eps = e_ia phi_b - e_ib phi_a, giving MECHANICAL
        omega_hat in rad/s (units rad/s/(A.Wb) and rad/s^2/(A.Wb)). Tuned for the nominal
-       1 kW machine: speed error < 1 % ~60 ms after a 30 rad/s initial error with zero initial
-       flux, load steps of 5 N.m ridden through with a transient error ~1 % (tests).
+       1 kW machine at Ts = 200 us: a 30 rad/s speed offset (true flux) is removed in 15 ms
+       (1 %) / 34 ms (0.1 %) without overshoot; a 5 N.m load step gives a 1.3 rad/s (0.9 %)
+       transient error; 0.05 A current noise gives ~1.5 rad/s rms speed noise (the price of
+       Kp: the proportional path passes the current noise straight to omega_hat; Kp = 20,
+       Ki = 1e4 gives 1.0 rad/s noise but a 2.0 rad/s load-step error).
     omega_max: clamp of omega_hat and of the integral state (rad/s, mechanical).
     """
 

@@ -1,0 +1,180 @@
+"""Lockstep runtime of the graph's nodes: the thin, shared shell around each stage.
+
+A node declares its inputs (topic + lag) and outputs; ``Lockstep`` subscribes raw (serialized)
+to the inputs, validates every payload with the contract codec, buffers it by step, and calls the
+node's ``compute(k, inputs)`` as soon as every input of step k is there; the returned values are
+encoded and published stamped ``k * Ts``. The lag says which step an input belongs to: the
+voltage stamped k-1 is an input of the plant's step k (lag 1); for k < lag the input's
+``initial`` value is used.
+
+Determinism: a step is computed only from its complete input set, in step order, whatever the
+order of arrival; every topic has exactly one message per step (duplicates, late messages and
+messages from a second publisher are refused and logged). Reliable keep-all QoS means nothing is
+dropped; a start-up barrier (every output matched with its expected subscribers before the first
+publish) means nothing is published into the void.
+
+Failure: ``Stall`` is raised when no step completes within ``stall_timeout`` (a peer died or never
+came): the message names the missing inputs. Nodes exit non-zero with a one-line error.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from imftc_common import contract as C
+
+# Who subscribes to what in a full run (recorder included). The start-up barrier waits until each
+# publisher has matched this many subscribers; a node started alone (tests) overrides it.
+SUBSCRIBERS = {
+    C.CLOCK.name: ('recorder',),
+    C.MOTOR_STATE.name: ('fault_injector', 'ev', 'recorder'),
+    C.CURRENT_MEASURED.name: ('observer', 'controller', 'recorder'),
+    C.FAULT_TRUTH.name: ('recorder',),
+    C.ESTIMATE.name: ('controller', 'recorder'),
+    C.VOLTAGE.name: ('plant', 'observer', 'recorder'),
+    C.FTC.name: ('observer', 'recorder'),
+    C.REFERENCE.name: ('controller', 'recorder'),
+    C.LOAD_TORQUE.name: ('plant', 'recorder'),
+    C.EV_STATE.name: ('recorder',),
+}
+
+
+class Stall(RuntimeError):
+    """No step completed within the stall timeout."""
+
+
+@dataclass
+class Input:
+    topic: C.Topic
+    lag: int = 0
+    initial: tuple = None          # values used for steps k < lag
+    single_publisher: bool = True  # lock onto the first publisher; refuse any other
+
+
+class Lockstep:
+    """Step engine bound to an rclpy node (composition: works for Node and LifecycleNode)."""
+
+    def __init__(self, node, Ts_ns: int, n_steps: int, inputs, outputs, compute, *,
+                 expected_subscribers=None, frame_id: str = '', first_step: int = 0):
+        self.node = node
+        self.log = node.get_logger()
+        self.Ts_ns = Ts_ns
+        self.n_steps = n_steps
+        self.inputs = list(inputs)
+        self.compute = compute
+        self.next_k = first_step
+        self.done = False
+        self.enabled = True
+        self.last_progress = time.monotonic()
+        self.buffers = [dict() for _ in self.inputs]
+        self.gids = [None] * len(self.inputs)
+        self.refused = 0
+        self.decoders = [C.codec(i.topic) for i in self.inputs]
+        qos = C.qos_profile()
+        self.subs = []
+        for idx, inp in enumerate(self.inputs):
+            cb = self._make_callback(idx)
+            self.subs.append(node.create_subscription(
+                C.msg_class(inp.topic.type_name), inp.topic.name, cb, qos, raw=True))
+        self.outputs = list(outputs)
+        self.encoders = {}
+        self.pubs = {}
+        for t in self.outputs:
+            self.pubs[t.name] = node.create_publisher(C.msg_class(t.type_name), t.name, qos)
+            dec = C.codec(t)
+            self.encoders[t.name] = dec.encoder(frame_id) if hasattr(dec, 'encoder') else dec
+        exp = expected_subscribers or {}
+        self.expected = {t.name: exp.get(t.name, len(SUBSCRIBERS[t.name])) for t in self.outputs}
+
+    # -- barrier -------------------------------------------------------------------------------
+    def unmatched(self):
+        """Outputs that have not yet matched their expected subscribers."""
+        return [f'{n} ({p.get_subscription_count()}/{self.expected[n]} subscribers)'
+                for n, p in self.pubs.items() if p.get_subscription_count() < self.expected[n]]
+
+    def wait_matched(self, executor, timeout: float) -> None:
+        """Start-up barrier: spin until every output is matched (bounded by `timeout`)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = self.unmatched()
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                raise Stall(f'start-up barrier: not matched after {timeout:.0f} s: '
+                            + ', '.join(missing))
+            executor.spin_once(timeout_sec=0.05)
+        self.last_progress = time.monotonic()
+
+    # -- input path ----------------------------------------------------------------------------
+    def _make_callback(self, idx):
+        inp = self.inputs[idx]
+        dec = self.decoders[idx]
+        buf = self.buffers[idx]
+        topic = inp.topic
+        Ts_ns = self.Ts_ns
+        lag = inp.lag
+
+        def callback(data, info):
+            try:
+                out = C.decode_checked(topic, dec, data)
+            except C.ContractError as e:
+                self.refused += 1
+                self.log.error(f'refused message: {e}')
+                return
+            gid = bytes(info['publisher_gid']['data']) if inp.single_publisher else None
+            if inp.single_publisher:
+                if self.gids[idx] is None:
+                    self.gids[idx] = gid
+                elif gid != self.gids[idx]:
+                    self.refused += 1
+                    self.log.error(f'refused message on {topic.name}: second publisher '
+                                   '(only one publisher may drive this input)')
+                    return
+            stamp = out[0]
+            j, rem = divmod(stamp, Ts_ns)
+            k = j + lag
+            if rem or k < self.next_k or k in buf:
+                self.refused += 1
+                why = 'not on the sample grid' if rem else 'duplicate or late'
+                self.log.error(f'refused message on {topic.name}: stamp {stamp} ns ({why})')
+                return
+            buf[k] = out[1] if len(out) == 2 else (out[1], out[2])
+            self._advance()
+        return callback
+
+    def _advance(self) -> None:
+        while self.enabled and not self.done:
+            k = self.next_k
+            vals = []
+            for inp, buf in zip(self.inputs, self.buffers):
+                if k < inp.lag:
+                    vals.append(inp.initial)
+                    continue
+                v = buf.get(k)
+                if v is None:
+                    return
+                vals.append(v)
+            for inp, buf in zip(self.inputs, self.buffers):
+                buf.pop(k, None)
+            self.run_step(k, vals)
+
+    def run_step(self, k: int, vals) -> None:
+        """Compute and publish step k (also called directly by a source node at k = 0)."""
+        outputs = self.compute(k, vals)
+        stamp = k * self.Ts_ns
+        for name, values in outputs:
+            self.pubs[name].publish(self.encoders[name].encode(stamp, values))
+        self.next_k = k + 1
+        self.last_progress = time.monotonic()
+        if k >= self.n_steps:
+            self.done = True
+
+    def missing_inputs(self):
+        k = self.next_k
+        return [f'{i.topic.name} (step {k - i.lag})' for i, b in zip(self.inputs, self.buffers)
+                if k >= i.lag and k not in b]
+
+    def check_stall(self, timeout: float) -> None:
+        if not self.done and self.enabled and time.monotonic() - self.last_progress > timeout:
+            raise Stall(f'no progress for {timeout:.1f} s at step {self.next_k}: waiting for '
+                        + ', '.join(self.missing_inputs()))

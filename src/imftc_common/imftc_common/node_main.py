@@ -1,0 +1,105 @@
+"""The common ``main`` of every lockstep node: init, parameters, scenario, barrier, spin, exit.
+
+Exit codes: 0 run complete (or stopped by SIGINT/SIGTERM), 1 runtime failure (stall, peer lost),
+2 bad configuration (parameter, scenario). Every failure is one line on stderr naming the node
+and the problem, e.g. ``plant: scenario.Ts: must be > 0, got -1.0``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from imftc_common.scenario import ScenarioError, load
+
+
+class ConfigError(ValueError):
+    """A bad node parameter: the message names it."""
+
+
+def param(node, name: str, default):
+    """Declare and read a parameter, with a one-line error naming it on a wrong type."""
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+    try:
+        value = node.declare_parameter(name, default).value
+    except (InvalidParameterTypeException, ParameterException, TypeError) as e:
+        raise ConfigError(f'parameter {name}: {str(e).splitlines()[0]}') from None
+    if type(value) is not type(default):
+        raise ConfigError(f'parameter {name}: expected {type(default).__name__}, '
+                          f'got {value!r}')
+    return value
+
+
+def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
+    """Run one lockstep node. `setup(node, scn) -> (lockstep, is_source, on_idle)`."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    argv = sys.argv if argv is None else argv
+    try:
+        rclpy.init(args=argv)
+    except Exception as e:  # malformed --params-file and the like
+        print(f'{node_name}: cannot start: {str(e).splitlines()[0]}', file=sys.stderr)
+        return 2
+    node = None
+    code = 0
+    try:
+        if lifecycle:
+            from rclpy.lifecycle import LifecycleNode
+            node = LifecycleNode(node_name)
+        else:
+            node = rclpy.create_node(node_name)
+        path = param(node, 'scenario', '')
+        if not path:
+            raise ConfigError('parameter scenario: required (path to a scenario YAML)')
+        stall_timeout = param(node, 'stall_timeout', 5.0)
+        startup_timeout = param(node, 'startup_timeout', 60.0)
+        if stall_timeout <= 0 or startup_timeout <= 0:
+            raise ConfigError('parameter stall_timeout/startup_timeout: must be > 0')
+        scn = load(path)
+        ls, is_source, on_idle = setup(node, scn)
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        if ls.enabled:
+            ls.wait_matched(ex, startup_timeout)
+        if is_source:
+            ls.run_step(0, [i.initial for i in ls.inputs])
+        while not ls.done:
+            ex.spin_once(timeout_sec=0.1)
+            if on_idle is not None:
+                on_idle()
+            ls.check_stall(stall_timeout if ls.next_k > 0 else startup_timeout)
+        # reliable delivery of the last step before the DDS writers go away
+        from rclpy.duration import Duration
+        for p in ls.pubs.values():
+            p.wait_for_all_acked(Duration(seconds=5.0))
+        node.get_logger().info(f'run complete: {ls.next_k} steps, {ls.refused} refused')
+    except (ScenarioError, ConfigError) as e:
+        print(f'{node_name}: {e}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except Exception as e:  # Stall, lost peer, core failure: one line, non-zero
+        print(f'{node_name}: {type(e).__name__}: {e}', file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return code
+
+
+def progress_printer(node, Ts: float, n_steps: int, every: float = 2.0):
+    """on_idle hook of the plant: log simulation time and steps/s every `every` seconds."""
+    state = {'t': time.monotonic(), 'k': 0, 't0': time.monotonic()}
+
+    def tick(k: int):
+        now = time.monotonic()
+        if now - state['t'] >= every:
+            rate = (k - state['k']) / (now - state['t'])
+            node.get_logger().info(f'progress: t = {k * Ts:.3f} / {n_steps * Ts:.3f} s, '
+                                   f'{rate:.0f} steps/s')
+            state['t'], state['k'] = now, k
+    return tick

@@ -1,0 +1,25 @@
+"""Fault-injector node: true current -> measured current (sensor faults), plus the fault truth."""
+from __future__ import annotations
+
+import sys
+
+from imftc_common import contract as C
+from imftc_common.lockstep import Input, Lockstep
+from imftc_common.node_main import run
+from imftc_plant.stages import InjectorStage
+
+
+def setup(node, scn):
+    inj = InjectorStage(scn)
+
+    def compute(k, vals):
+        meas, truth = inj.step(k, vals[0])
+        return ((C.CURRENT_MEASURED.name, meas), (C.FAULT_TRUTH.name, truth))
+
+    ls = Lockstep(node, scn.run.Ts_ns, scn.run.n_steps, [Input(C.MOTOR_STATE)],
+                  [C.CURRENT_MEASURED, C.FAULT_TRUTH], compute)
+    return ls, False, None
+
+
+def main(argv=None):
+    sys.exit(run('fault_injector', setup, argv))

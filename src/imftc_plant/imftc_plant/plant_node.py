@@ -1,0 +1,49 @@
+"""Plant node: the induction motor; publishes /clock and /motor/state, the lockstep's source."""
+from __future__ import annotations
+
+import sys
+import time
+
+from imftc_common import contract as C
+from imftc_common.lockstep import Input, Lockstep
+from imftc_common.node_main import ConfigError, param, progress_printer, run
+from imftc_plant.stages import PlantStage
+
+
+def setup(node, scn):
+    plant = PlantStage(scn)
+    Ts, N = scn.run.Ts, scn.run.n_steps
+    realtime = param(node, 'realtime_factor', 0.0)
+    if realtime < 0:
+        raise ConfigError('parameter realtime_factor: must be >= 0 (0 = as fast as possible)')
+    tick = progress_printer(node, Ts, N)
+    pace = {'t0': None, 'misses': 0}
+
+    def compute(k, vals):
+        volt, load = vals
+        if k > 0:
+            plant.advance(k - 1, volt[0], volt[1], load[0])
+        if realtime > 0:   # optional real-time mode: step k is due at t0 + k Ts / factor
+            now = time.monotonic()
+            if pace['t0'] is None:
+                pace['t0'] = now
+            due = pace['t0'] + k * Ts / realtime
+            if now > due + Ts / realtime:
+                pace['misses'] += 1
+            elif now < due:
+                time.sleep(due - now)
+            if k == N:
+                node.get_logger().info(f"real-time x{realtime:g}: {pace['misses']} deadline "
+                                       f'misses in {N + 1} steps')
+        tick(k)
+        return ((C.CLOCK.name, ()), (C.MOTOR_STATE.name, plant.state_values()))
+
+    ls = Lockstep(node, scn.run.Ts_ns, N,
+                  [Input(C.VOLTAGE, lag=1, initial=(0.0, 0.0, 0.0)),
+                   Input(C.LOAD_TORQUE, lag=1, initial=(0.0,))],
+                  [C.CLOCK, C.MOTOR_STATE], compute)
+    return ls, True, None
+
+
+def main(argv=None):
+    sys.exit(run('plant', setup, argv))

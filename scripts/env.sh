@@ -8,7 +8,7 @@ export PATH="$VIRTUAL_ENV/bin:$PATH"
 _imftc_u=$(set +o | grep nounset); set +u
 export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 # shellcheck disable=SC1091
-source "$ROOT/ros_ws/install/local_setup.bash"
+COLCON_CURRENT_PREFIX="$ROOT/ros_ws/install" . "$ROOT/ros_ws/install/local_setup.sh"
 eval "$_imftc_u"; unset _imftc_u
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 # Localhost-only discovery by default: in the host network namespace Fast DDS would otherwise

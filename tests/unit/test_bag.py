@@ -10,6 +10,7 @@ import os
 import pathlib
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -223,7 +224,7 @@ def test_unknown_types_fail_with_one_line_naming_the_type():
 
 
 def test_qos_yaml_is_yaml_cpp_dump_of_jazzy_profile():
-    # qos.cpp convert<rclpp::QoS>::encode, version 9, serialised by YAML::Dump (no final newline)
+    # qos.cpp convert<rclcpp::QoS>::encode, version 9, serialised by YAML::Dump (no final newline)
     assert offered_qos_profiles_yaml(history='keep_last', depth=10) == (
         '- history: keep_last\n'
         '  depth: 10\n'
@@ -328,6 +329,20 @@ def test_file_validates_with_crcs_and_sequences(bag_path):
     for r in records:
         if type(r).__name__ == 'Message':
             seqs.setdefault(r.channel_id, []).append(r.sequence)
+    # every Message Index entry (used by mcap C++'s indexed reader) points at its message
+    with open(bag_path, 'rb') as f:
+        raw = None
+        n_index = 0
+        for r in StreamReader(f, emit_chunks=True).records:
+            if type(r).__name__ == 'Chunk':
+                import zstandard
+                raw = zstandard.decompress(r.data, r.uncompressed_size)
+            elif type(r).__name__ == 'MessageIndex':
+                for t, off in r.records:
+                    op, _len, ch, _seq, log_time = struct.unpack_from('<BQHIQ', raw, off)
+                    assert (op, ch, log_time) == (5, r.channel_id, t)
+                    n_index += 1
+    assert n_index == sum(len(s) for s in seqs.values())
     assert all(s == list(range(1, len(s) + 1)) for s in seqs.values())
     assert type(records[0]).__name__ == 'Header' and type(records[-1]).__name__ == 'Footer'
 
@@ -574,6 +589,29 @@ def test_exceptions_from_signal_handlers_never_corrupt_the_file(tmp_path):
                    if type(r).__name__ == 'Message') == len(got)
     with AnyReader([path]) as ar:
         assert sum(1 for _ in ar.messages()) == len(got)
+
+
+def test_metadata_records(tmp_path):
+    path = tmp_path / 'meta.mcap'
+    info = {'scenario': 'sensor_fault', 'observer': 'ekf', 'Ts_ns': '100000'}
+    with BagWriter(path, chunk_size=256) as bag:
+        bag.add_metadata('imftc_run', info)
+        bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        for k in range(50):
+            bag.write('/clock', k, exact_cdr(Clock(clock=stamp(k))))
+        with pytest.raises(BagError, match='reserved'):
+            bag.add_metadata('rosbag2', {})
+        with pytest.raises(BagError, match='strings'):
+            bag.add_metadata('x', {'n': 1})
+    assert BagReader(path).metadata() == {'imftc_run': info}
+    with open(path, 'rb') as f:
+        reader = make_reader(f)
+        assert [(m.name, m.metadata) for m in reader.iter_metadata()] == [('imftc_run', info)]
+        assert reader.get_summary().statistics.metadata_count == 1
+    # also found by the sequential reader of an unfinalised copy
+    cut = tmp_path / 'meta_cut.mcap'
+    cut.write_bytes(path.read_bytes()[:600])
+    assert BagReader(cut, allow_truncated=True).metadata() == {'imftc_run': info}
 
 
 def test_reader_errors_name_the_path(tmp_path):

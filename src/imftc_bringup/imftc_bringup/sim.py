@@ -40,7 +40,7 @@ class Encoders:
         self.by_topic = {t.name: C.codec(t) for t in C.ALL_TOPICS}
         self.est = self.by_topic[C.ESTIMATE.name]
 
-    def encode_step(self, stamp, clock, state, ev, load_, ref, meas, truth, obs_name, est,
+    def encode_step(self, stamp, state, ev, load_, ref, meas, truth, obs_name, est,
                     volt, ftc):
         b = self.by_topic
         # canonical order == contract.ALL_TOPICS
@@ -77,7 +77,7 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
         volt, ftc = ctl.step(est, meas, ref)
         if enc is not None:
             stamp = k * Ts_ns
-            sink(k, enc.encode_step(stamp, None, state, ev, load_, ref, meas, truth, obs.name,
+            sink(k, enc.encode_step(stamp, state, ev, load_, ref, meas, truth, obs.name,
                                     est, volt, ftc))
         if k < N:
             plant.advance(k, volt[0], volt[1], load_[0])
@@ -113,8 +113,7 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     from imftc_common.steps import StepWriter
-    with BagWriter(a.out) as w:
-        w.add_metadata('imftc_run', run_metadata(scn, a.observer, not a.no_ftc))
+    with BagWriter(a.out, overwrite=True) as w:
         sw = StepWriter(w, scn.run.Ts_ns)
         n = simulate(scn, a.observer, not a.no_ftc, sink=sw.add_step,
                      progress=None if a.quiet else progress)
@@ -122,16 +121,6 @@ def main(argv=None) -> int:
     if not a.quiet:
         print(f'sim: {n} steps in {dt:.1f} s ({n / dt:.0f} steps/s) -> {a.out}', flush=True)
     return 0
-
-
-def run_metadata(scn, observer: str, ftc: bool) -> dict:
-    """MCAP metadata record of a run (identical for the graph and the simulator)."""
-    import hashlib
-    import pathlib
-    text = pathlib.Path(scn.path).read_bytes()
-    return {'scenario': scn.run.name, 'scenario_sha256': hashlib.sha256(text).hexdigest(),
-            'observer': observer, 'ftc': 'on' if ftc else 'off', 'Ts_ns': str(scn.run.Ts_ns),
-            'n_steps': str(scn.run.n_steps)}
 
 
 if __name__ == '__main__':

@@ -35,6 +35,8 @@ footer whose complete chunks are all readable by a non-seeking reader
 (``mcap.stream_reader.StreamReader``, ``mcap.reader.NonSeekingReader`` until it reaches the cut, or
 ``BagReader(path, allow_truncated=True)``); lost are the messages of the chunk in progress (at most
 ``chunk_size`` bytes, or since the last :meth:`BagWriter.flush`) and any chunk whose write was cut.
+Seeking readers (rosbag2, ``rosbags``, ``mcap.reader.SeekingReader``) need the footer and refuse
+such a file; rewrite it with :class:`BagReader` + :class:`BagWriter` to repair it.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ from mcap.records import (
     Footer,
     Header,
     Message,
+    Metadata,
+    MetadataIndex,
     Schema,
     Statistics,
     SummaryOffset,
@@ -471,12 +475,16 @@ class _Registry:
 
 
 class _Pending:
-    """Roll-back information for a file append that may be interrupted by an exception."""
+    """Roll-back information for a file append that may be interrupted by an exception.
 
-    __slots__ = ('fpos', 'chunk', 'entry', 'reg')
+    Exactly one of ``entry`` (chunk), ``reg`` (topic) or ``meta`` (metadata) is set: the object
+    whose single assignment/append is the commit point of the operation.
+    """
 
-    def __init__(self, fpos, chunk, entry=None, reg=None):
-        self.fpos, self.chunk, self.entry, self.reg = fpos, chunk, entry, reg
+    __slots__ = ('fpos', 'chunk', 'entry', 'reg', 'meta')
+
+    def __init__(self, fpos, chunk, entry=None, reg=None, meta=None):
+        self.fpos, self.chunk, self.entry, self.reg, self.meta = fpos, chunk, entry, reg, meta
 
 
 class BagWriter:
@@ -548,6 +556,7 @@ class BagWriter:
         self._seq: List[int] = [0]     # indexed by channel id
         self._chunk = _Chunk()
         self._done: List[_ChunkEntry] = []
+        self._meta: Tuple[MetadataIndex, ...] = ()
         try:
             self._append(MCAP_MAGIC + _record_bytes(Header(profile='ros2', library=library)))
         except BaseException:
@@ -592,6 +601,9 @@ class BagWriter:
             return
         if p.reg is not None and self._reg is p.reg:
             self._pending = None       # the topic registration completed
+            return
+        if p.meta is not None and self._meta is p.meta:
+            self._pending = None       # the metadata record completed
             return
         os.ftruncate(self._fd, p.fpos[0])
         self._fpos = p.fpos
@@ -665,6 +677,38 @@ class BagWriter:
     def topics(self) -> Dict[str, str]:
         """{topic: type name} of the registered topics."""
         return dict(self._reg.types)
+
+    def add_metadata(self, name: str, data: Dict[str, str]) -> None:
+        """Write an MCAP Metadata record ``name`` with string key/values (indexed in the summary).
+
+        Not in the paper (run provenance: scenario, observer, ...).  Written immediately, outside
+        chunks.  The name 'rosbag2' is reserved: rosbag2 parses that record as its own metadata.
+        """
+        if not isinstance(name, str) or not name:
+            raise BagError(f'{self.path}: metadata name must be a non-empty string, got {name!r}')
+        if name == 'rosbag2':
+            raise BagError(f"{self.path}: metadata name 'rosbag2' is reserved for rosbag2")
+        items = dict(data)
+        for k, v in items.items():
+            if not isinstance(k, str) or not isinstance(v, str):
+                raise BagError(f'{self.path}: metadata {name!r}: key {k!r} and value {v!r} '
+                               f'must both be strings')
+        with self._lock:
+            self._busy = True
+            try:
+                self._check_open()
+                self._recover()
+                blob = _record_bytes(Metadata(name=name, metadata=items))
+                index = MetadataIndex(offset=self._fpos[0], length=len(blob), name=name)
+                new = self._meta + (index,)
+                self._pending = _Pending(self._fpos, self._chunk, meta=new)
+                self._append(blob)
+                self._meta = new         # commit point
+                self._pending = None
+            finally:
+                self._busy = False
+                if self._close_requested:
+                    self._close_locked()
 
     # -- messages ------------------------------------------------------------------------------
     def write(self, topic: str, stamp_ns: int, cdr: bytes) -> None:
@@ -827,7 +871,7 @@ class BagWriter:
             schema_count=len(reg.schemas),
             channel_count=len(reg.channels),
             attachment_count=0,
-            metadata_count=0,
+            metadata_count=len(self._meta),
             chunk_count=len(self._done),
             message_start_time=min((e.start for e in self._done), default=0),
             message_end_time=max((e.end for e in self._done), default=0),
@@ -839,6 +883,7 @@ class BagWriter:
             (Opcode.CHANNEL, [_record_bytes(reg.channels[ch]) for ch in sorted(reg.channels)]),
             (Opcode.STATISTICS, [_record_bytes(stats)]),
             (Opcode.CHUNK_INDEX, [_record_bytes(e.index) for e in self._done]),
+            (Opcode.METADATA_INDEX, [_record_bytes(m) for m in self._meta]),
         ]
         summary = []
         offsets = []
@@ -861,6 +906,14 @@ class BagWriter:
                                       summary_offset_start=summary_offset_start,
                                       summary_crc=crc))
         return data_end + summary_bytes + footer + MCAP_MAGIC
+
+    def __del__(self) -> None:
+        # a writer dropped without close() is still finalised (best effort; never raises)
+        if not getattr(self, '_closed', True):
+            try:
+                self.close()
+            except Exception:  # noqa: BLE001 - nothing sensible to do in a finaliser
+                pass
 
     def __repr__(self) -> str:
         state = 'closed' if self._closed else 'open'
@@ -985,6 +1038,8 @@ class BagReader:
         self._chunk_indexes: List[ChunkIndex] = []
         self._stats: Optional[Statistics] = None
         self._stream_counts: Optional[Dict[int, int]] = None
+        self._metadata_indexes: List[MetadataIndex] = []
+        self._stream_metadata: List[Metadata] = []
         footer = None
         tail = 8 + 29 + 8  # footer record (9 + 20) + magic, after at least the leading magic
         if size >= 8 + tail:
@@ -1028,6 +1083,8 @@ class BagReader:
                     self._chunk_indexes.append(rec)
                 elif isinstance(rec, Statistics):
                     self._stats = rec
+                elif isinstance(rec, MetadataIndex):
+                    self._metadata_indexes.append(rec)
                 elif isinstance(rec, Footer):
                     break
         except Exception as e:
@@ -1048,7 +1105,7 @@ class BagReader:
                                  f'expected \'ros2msg\'')
 
     # -- sequential (non-seeking) reading ------------------------------------------------------
-    def _stream_records(self):
+    def _stream_records(self, collect_metadata: bool = False):
         """Data-section records via mcap's StreamReader, stopping quietly at a cut/corrupt tail.
 
         Yields ('m', ch, log_time, payload) for messages and keeps schemas/channels up to date.
@@ -1094,6 +1151,8 @@ class BagReader:
                 self._add_stream_channel(rec)
             elif isinstance(rec, Message):
                 yield rec.channel_id, rec.log_time, rec.data
+            elif isinstance(rec, Metadata) and collect_metadata:
+                self._stream_metadata.append(rec)
             elif isinstance(rec, (DataEnd, Footer)):
                 return
 
@@ -1105,7 +1164,7 @@ class BagReader:
     def _scan_definitions(self) -> None:
         """Stream mode: one pass for schemas, channels and per-channel counts."""
         counts: Dict[int, int] = {}
-        for ch, _t, _d in self._stream_records():
+        for ch, _t, _d in self._stream_records(collect_metadata=True):
             counts[ch] = counts.get(ch, 0) + 1
         self._stream_counts = counts
         for ch in counts:
@@ -1143,6 +1202,25 @@ class BagReader:
         """Schema text (message definition) stored for ``topic``."""
         return self._schemas[self._channel_of(topic).schema_id].data.decode('utf-8',
                                                                            'surrogateescape')
+
+    def metadata(self) -> Dict[str, Dict[str, str]]:
+        """{name: {key: value}} of the file's Metadata records (a later record of the same
+        name replaces an earlier one)."""
+        if self._stream:
+            recs = self._stream_metadata
+        else:
+            recs = []
+            for mi in self._metadata_indexes:
+                self._f.seek(mi.offset)
+                rec = self._f.read(mi.length)
+                try:
+                    if len(rec) != mi.length or rec[0] != Opcode.METADATA:
+                        raise ValueError('no metadata record at the indexed offset')
+                    recs.append(Metadata.read(ReadDataStream(_BytesReader(rec[9:]))))
+                except Exception as e:
+                    raise self._fail(f'corrupt metadata record at byte {mi.offset} ({e})') \
+                        from None
+        return {m.name: dict(m.metadata) for m in recs}
 
     def channel_metadata(self, topic: str) -> Dict[str, str]:
         """Channel metadata of ``topic`` (offered_qos_profiles, topic_type_hash)."""

@@ -43,6 +43,10 @@ class Stall(RuntimeError):
     """No step completed within the stall timeout."""
 
 
+class Intrusion(RuntimeError):
+    """A second publisher appeared on an input that must have exactly one."""
+
+
 @dataclass
 class Input:
     topic: C.Topic
@@ -67,7 +71,6 @@ class Lockstep:
         self.enabled = True
         self.last_progress = time.monotonic()
         self.buffers = [dict() for _ in self.inputs]
-        self.gids = [None] * len(self.inputs)
         self.refused = 0
         self.decoders = [C.codec(i.topic) for i in self.inputs]
         qos = C.qos_profile()
@@ -114,25 +117,31 @@ class Lockstep:
         Ts_ns = self.Ts_ns
         lag = inp.lag
 
-        def callback(data, info):
+        count = self.node.count_publishers
+        single = inp.single_publisher
+
+        def callback(data):
+            # A message cannot be attributed to its publisher in these rclpy wheels (no
+            # publisher_gid in the message info), so a second publisher on a single-source input
+            # is refused as a whole: nothing more from that topic is used and the node stops
+            # (a drive that does not know who commands it must not keep running).
+            if single and count(topic.name) > 1:
+                self.refused += 1
+                names = ', '.join(sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                                         for i in self.node.get_publishers_info_by_topic(
+                                             topic.name)))
+                raise Intrusion(f'second publisher on {topic.name} ({names}): input refused')
             try:
                 out = C.decode_checked(topic, dec, data)
             except C.ContractError as e:
                 self.refused += 1
                 self.log.error(f'refused message: {e}')
                 return
-            gid = bytes(info['publisher_gid']['data']) if inp.single_publisher else None
-            if inp.single_publisher:
-                if self.gids[idx] is None:
-                    self.gids[idx] = gid
-                elif gid != self.gids[idx]:
-                    self.refused += 1
-                    self.log.error(f'refused message on {topic.name}: second publisher '
-                                   '(only one publisher may drive this input)')
-                    return
             stamp = out[0]
             j, rem = divmod(stamp, Ts_ns)
             k = j + lag
+            if not self.enabled and not rem and k < self.next_k:
+                return   # inactive observer: a step already estimated by the active one
             if rem or k < self.next_k or k in buf:
                 self.refused += 1
                 why = 'not on the sample grid' if rem else 'duplicate or late'

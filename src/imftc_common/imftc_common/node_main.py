@@ -29,10 +29,21 @@ def param(node, name: str, default):
     return value
 
 
+def make_executor():
+    """The executor of every node: rclpy's C++ EventsExecutor (IMFTC_EXECUTOR=single: the
+    classic SingleThreadedExecutor). Measured on this 2-core machine: see docs/performance.md."""
+    import os
+    if os.environ.get('IMFTC_EXECUTOR', 'events') == 'single':
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+    from rclpy.experimental.events_executor import EventsExecutor
+    return EventsExecutor()
+
+
 def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
     """Run one lockstep node. `setup(node, scn) -> (lockstep, is_source, on_idle)`."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     argv = sys.argv if argv is None else argv
     try:
         rclpy.init(args=argv)
@@ -56,7 +67,7 @@ def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
             raise ConfigError('parameter stall_timeout/startup_timeout: must be > 0')
         scn = load(path)
         ls, is_source, on_idle = setup(node, scn)
-        ex = SingleThreadedExecutor()
+        ex = make_executor()
         ex.add_node(node)
         if ls.enabled:
             ls.wait_matched(ex, startup_timeout)

@@ -1,0 +1,96 @@
+"""Recorder node: raw (serialized) subscriptions to every contract topic, written to MCAP.
+
+It is a lockstep participant in the sense that matters: every publisher waits at start-up until
+the recorder has matched (lockstep.SUBSCRIBERS), and the keep-all reliable QoS makes a publisher
+wait rather than drop when the recorder falls behind, so no step can be lost. Messages are
+written through StepWriter (complete steps, canonical topic order: reproducible files). The run
+ends when every topic has delivered steps 0..N; SIGINT/SIGTERM or a stall flush what was
+received (nothing is dropped) and finalise the file (summary, indexes) before exiting.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+from imftc_common import contract as C
+from imftc_common.node_main import ConfigError, param
+
+
+def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from imftc_common.node_main import make_executor
+    from imftc_common.bag import BagError, BagWriter
+    from imftc_common.scenario import ScenarioError, load
+    from imftc_common.steps import StepWriter
+    argv = sys.argv if argv is None else argv
+    try:
+        rclpy.init(args=argv)
+    except Exception as e:
+        print(f'recorder: cannot start: {str(e).splitlines()[0]}', file=sys.stderr)
+        return 2
+    node = rclpy.create_node('recorder')
+    writer = sw = None
+    code = 0
+    try:
+        scn = load(param(node, 'scenario', ''))
+        out = param(node, 'out', '')
+        if not out:
+            raise ConfigError('parameter out: required (path of the MCAP file to write)')
+        stall = param(node, 'stall_timeout', 5.0)
+        startup = param(node, 'startup_timeout', 60.0)
+        N = scn.run.n_steps
+        writer = BagWriter(out, overwrite=True)
+        sw = StepWriter(writer, scn.run.Ts_ns)
+        log = node.get_logger()
+        last = {'t': time.monotonic()}
+
+        def make_cb(topic):
+            name = topic.name
+            dec = C.codec(topic)
+
+            def cb(data):
+                try:
+                    sw.add(name, C.decode_checked(topic, dec, data)[0], bytes(data))
+                except (ValueError, C.ContractError) as e:
+                    log.error(f'not recorded: {e}')
+                    return
+                last['t'] = time.monotonic()
+            return cb
+
+        qos = C.qos_profile()
+        for t in C.ALL_TOPICS:
+            node.create_subscription(C.msg_class(t.type_name), t.name, make_cb(t), qos, raw=True)
+        ex = make_executor()
+        ex.add_node(node)
+        while sw.next_k <= N:
+            ex.spin_once(timeout_sec=0.2)
+            idle = time.monotonic() - last['t']
+            if idle > (stall if sw.next_k > 0 else startup):
+                raise RuntimeError(f'no message for {idle:.1f} s; recorded {sw.next_k} complete '
+                                   f'steps of {N + 1}')
+        log.info(f'recorded {sw.next_k} steps x {len(C.ALL_TOPICS)} topics -> {out}')
+    except (ScenarioError, ConfigError, BagError) as e:
+        print(f'recorder: {e}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except Exception as e:
+        print(f'recorder: {type(e).__name__}: {e}', file=sys.stderr)
+        code = 1
+    finally:
+        if sw is not None:
+            partial = sw.flush_all()
+            if partial:
+                print(f'recorder: bag finalised with {sw.next_k} complete steps and {partial} '
+                      'incomplete step(s) after them', file=sys.stderr)
+        if writer is not None:
+            writer.close()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -7,7 +7,7 @@
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 usage() { echo "usage: run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime FACTOR]" >&2; exit 2; }
-scenario=""; observer=""; ftc=true; out=""; realtime=0.0; quiet=0
+scenario=""; observer=""; ftc=true; out=""; realtime=0.0; quiet=0; null=false
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenario) scenario=${2:-}; shift 2 ;;
@@ -16,6 +16,7 @@ while [ $# -gt 0 ]; do
     --out) out=${2:-}; shift 2 ;;
     --realtime) realtime=${2:-}; shift 2 ;;
     --quiet) quiet=1; shift ;;
+    --null) null=true; shift ;;   # benchmark baseline (scripts/bench_graph.sh)
     -h|--help) usage ;;
     *) echo "run_graph: unknown argument '$1'" >&2; usage ;;
   esac
@@ -35,14 +36,15 @@ inst="$ROOT/ros_ws/install"
 node() {  # name package executable extra-ros-args...
   local name=$1 pkg=$2 exe=$3; shift 3
   imftc_start "$name" "$logs/$name.log" "$inst/$pkg/lib/$pkg/$exe" --ros-args -r "__node:=$name" \
-    --params-file "$params" -p "scenario:=$scenario" "$@"
+    --params-file "$params" -p "scenario:=$scenario" "$@" $( [ "$name" = recorder ] || echo -p null_compute:=$null )
 }
 finish() { imftc_stop_all 5; }
 trap 'echo "run_graph: interrupted, stopping all nodes" >&2; finish; exit 130' INT TERM
 t0=$SECONDS
 [ $quiet = 1 ] || echo "run_graph: domain $ROS_DOMAIN_ID, scenario $(basename "$scenario"), observer $observer, ftc $ftc -> $out" >&2
 node recorder imftc_bringup recorder_node -p "out:=$out"
-node plant imftc_plant plant_node -p "realtime_factor:=$realtime"
+node plant imftc_plant plant_node -p "realtime_factor:=$realtime" \
+  -p "wait_ready:=[recorder,fault_injector,ev,controller,observer_lo,observer_ekf]"
 node fault_injector imftc_plant fault_injector_node
 node ev imftc_ev ev_node
 node controller imftc_control controller_node -p "ftc:=$ftc"

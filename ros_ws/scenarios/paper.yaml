@@ -41,3 +41,8 @@ ftc:
   n_confirm: 5
   frequencies_hz: [15.0, 35.0]
   include_dc: true
+  # Exosystem-estimator bandwidth (ftc.py FTCParams.q): q/r = 1e-6 keeps its gain at the stator
+  # fundamental (25.5 Hz at 80 rad/s, 10 Hz from both fault tones) at 5 % (q = 1e-3: 77 %), so the
+  # measurement correction carries the fault and not the observer's own model error (LO diverged).
+  q: 1.0e-6
+  r: 1.0

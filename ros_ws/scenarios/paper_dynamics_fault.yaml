@@ -41,3 +41,8 @@ ftc:
   n_confirm: 5
   frequencies_hz: [15.0, 35.0]
   include_dc: true
+  # q/r = 1e-7: the dynamics-fault measurement (y - one-step prediction)/Ts carries the current
+  # noise amplified by 1/Ts (~140 A/s rms) and the observer's back-EMF error (~24 A/s per rad/s);
+  # measured: q = 1e-3 diverges (LO and EKF), 1e-6 stable but LO speed error ~50 %, 1e-7 ~3 %.
+  q: 1.0e-7
+  r: 1.0

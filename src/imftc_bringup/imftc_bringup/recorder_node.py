@@ -19,7 +19,7 @@ from imftc_common.node_main import ConfigError, param
 def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from imftc_common.node_main import make_executor
+    from imftc_common.node_main import READY_TOPIC, ReadyBarrier, make_executor
     from imftc_common.bag import BagError, BagWriter
     from imftc_common.scenario import ScenarioError, load
     from imftc_common.steps import StepWriter
@@ -40,8 +40,14 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
         stall = param(node, 'stall_timeout', 5.0)
         startup = param(node, 'startup_timeout', 60.0)
         N = scn.run.n_steps
+        names = param(node, 'topics', [''])
+        names = [n for n in names if n]
+        unknown = [n for n in names if n not in C.BY_NAME]
+        if unknown:
+            raise ConfigError(f'parameter topics: unknown topic(s) {", ".join(unknown)}')
+        topics = [C.BY_NAME[n] for n in names] if names else list(C.ALL_TOPICS)
         writer = BagWriter(out, overwrite=True)
-        sw = StepWriter(writer, scn.run.Ts_ns)
+        sw = StepWriter(writer, scn.run.Ts_ns, topics, scenario=scn)
         log = node.get_logger()
         last = {'t': time.monotonic()}
 
@@ -59,17 +65,21 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
             return cb
 
         qos = C.qos_profile()
-        for t in C.ALL_TOPICS:
+        for t in topics:
             node.create_subscription(C.msg_class(t.type_name), t.name, make_cb(t), qos, raw=True)
         ex = make_executor()
         ex.add_node(node)
+        subs = list(node.subscriptions)
+        ReadyBarrier(node, node.get_name()).wait(
+            ex, lambda: [s.topic_name for s in subs if s.get_publisher_count() < 1
+                         and s.topic_name != READY_TOPIC], (), startup)
         while sw.next_k <= N:
             ex.spin_once(timeout_sec=0.2)
             idle = time.monotonic() - last['t']
             if idle > (stall if sw.next_k > 0 else startup):
                 raise RuntimeError(f'no message for {idle:.1f} s; recorded {sw.next_k} complete '
                                    f'steps of {N + 1}')
-        log.info(f'recorded {sw.next_k} steps x {len(C.ALL_TOPICS)} topics -> {out}')
+        log.info(f'recorded {sw.next_k} steps x {len(topics)} topics -> {out}')
     except (ScenarioError, ConfigError, BagError) as e:
         print(f'recorder: {e}', file=sys.stderr)
         code = 2

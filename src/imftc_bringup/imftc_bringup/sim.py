@@ -114,7 +114,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     from imftc_common.steps import StepWriter
     with BagWriter(a.out, overwrite=True) as w:
-        sw = StepWriter(w, scn.run.Ts_ns)
+        sw = StepWriter(w, scn.run.Ts_ns, scenario=scn)
         n = simulate(scn, a.observer, not a.no_ftc, sink=sw.add_step,
                      progress=None if a.quiet else progress)
     dt = time.perf_counter() - t0

@@ -23,16 +23,18 @@ from dataclasses import dataclass
 
 from imftc_common import contract as C
 
-# Who subscribes to what in a full run (recorder included). The start-up barrier waits until each
-# publisher has matched this many subscribers; a node started alone (tests) overrides it.
+# Who subscribes to what in a full run (recorder and both observers included: the standby
+# observer follows the inputs so that it can take over). The start-up barrier waits until each
+# publisher has matched this many subscribers OTHER than its own node; a node started outside
+# the full graph (replay, tests) overrides the numbers with the min_subscribers parameter.
 SUBSCRIBERS = {
     C.CLOCK.name: ('recorder',),
     C.MOTOR_STATE.name: ('fault_injector', 'ev', 'recorder'),
-    C.CURRENT_MEASURED.name: ('observer', 'controller', 'recorder'),
+    C.CURRENT_MEASURED.name: ('observer_lo', 'observer_ekf', 'controller', 'recorder'),
     C.FAULT_TRUTH.name: ('recorder',),
-    C.ESTIMATE.name: ('controller', 'recorder'),
-    C.VOLTAGE.name: ('plant', 'observer', 'recorder'),
-    C.FTC.name: ('observer', 'recorder'),
+    C.ESTIMATE.name: ('controller', 'recorder', 'standby observer'),
+    C.VOLTAGE.name: ('plant', 'observer_lo', 'observer_ekf', 'recorder'),
+    C.FTC.name: ('observer_lo', 'observer_ekf', 'recorder'),
     C.REFERENCE.name: ('controller', 'recorder'),
     C.LOAD_TORQUE.name: ('plant', 'recorder'),
     C.EV_STATE.name: ('recorder',),
@@ -72,6 +74,7 @@ class Lockstep:
         self.last_progress = time.monotonic()
         self.buffers = [dict() for _ in self.inputs]
         self.refused = 0
+        self.t_first = self.t_done = None   # wall time of the first and of the last step
         self.decoders = [C.codec(i.topic) for i in self.inputs]
         qos = C.qos_profile()
         self.subs = []
@@ -86,27 +89,24 @@ class Lockstep:
             self.pubs[t.name] = node.create_publisher(C.msg_class(t.type_name), t.name, qos)
             dec = C.codec(t)
             self.encoders[t.name] = dec.encoder(frame_id) if hasattr(dec, 'encoder') else dec
+        self.own_subscriptions = {}   # topic -> subscriptions of this node on its own output
         exp = expected_subscribers or {}
         self.expected = {t.name: exp.get(t.name, len(SUBSCRIBERS[t.name])) for t in self.outputs}
 
     # -- barrier -------------------------------------------------------------------------------
     def unmatched(self):
-        """Outputs that have not yet matched their expected subscribers."""
-        return [f'{n} ({p.get_subscription_count()}/{self.expected[n]} subscribers)'
-                for n, p in self.pubs.items() if p.get_subscription_count() < self.expected[n]]
+        """Outputs that have not yet matched their expected subscribers (own node excluded)."""
+        out = []
+        for n, p in self.pubs.items():
+            have = p.get_subscription_count() - self.own_subscriptions.get(n, 0)
+            if have < self.expected[n]:
+                out.append(f'{n} ({have}/{self.expected[n]} subscribers)')
+        return out
 
-    def wait_matched(self, executor, timeout: float) -> None:
-        """Start-up barrier: spin until every output is matched (bounded by `timeout`)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            missing = self.unmatched()
-            if not missing:
-                break
-            if time.monotonic() > deadline:
-                raise Stall(f'start-up barrier: not matched after {timeout:.0f} s: '
-                            + ', '.join(missing))
-            executor.spin_once(timeout_sec=0.05)
-        self.last_progress = time.monotonic()
+    def unmatched_inputs(self):
+        """Inputs whose subscription has not yet matched a publisher (reader side)."""
+        return [f'{i.topic.name} (no publisher)' for i, s in zip(self.inputs, self.subs)
+                if s.get_publisher_count() < 1]
 
     # -- input path ----------------------------------------------------------------------------
     def _make_callback(self, idx):
@@ -169,6 +169,8 @@ class Lockstep:
 
     def run_step(self, k: int, vals) -> None:
         """Compute and publish step k (also called directly by a source node at k = 0)."""
+        if self.t_first is None:
+            self.t_first = time.monotonic()
         outputs = self.compute(k, vals)
         stamp = k * self.Ts_ns
         for name, values in outputs:
@@ -177,6 +179,7 @@ class Lockstep:
         self.last_progress = time.monotonic()
         if k >= self.n_steps:
             self.done = True
+            self.t_done = self.last_progress
 
     def missing_inputs(self):
         k = self.next_k

@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 import time
 
+from imftc_common import contract as C
 from imftc_common.scenario import ScenarioError, load
 
 
@@ -27,6 +28,56 @@ def param(node, name: str, default):
         raise ConfigError(f'parameter {name}: expected {type(default).__name__}, '
                           f'got {value!r}')
     return value
+
+
+READY_TOPIC = '/imftc/ready'
+
+
+def node_name_of(node) -> str:
+    return node.get_name()
+
+
+class ReadyBarrier:
+    """Start-up barrier of the run, symmetric in DDS terms.
+
+    A publisher seeing a subscriber matched does not mean that subscriber has matched the
+    publisher yet (discovery is asymmetric): a message sent in between is lost for it (measured:
+    the first ~60 steps of a re-observation went missing). So every node announces itself on a
+    latched /imftc/ready topic once its subscriptions have matched their publishers (reader side)
+    and its outputs their expected subscribers (writer side); the run's source (the plant, or the
+    replayer) sends step 0 only when every node it waits for has announced. Nothing downstream
+    publishes before step 0 reaches it, so nothing is ever published into an unmatched reader.
+    """
+
+    def __init__(self, node, name: str):
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.name = name
+        self.ready = set()
+        self._msg = String
+        self.pub = node.create_publisher(String, READY_TOPIC, qos)
+        self.sub = node.create_subscription(String, READY_TOPIC,
+                                            lambda m: self.ready.add(m.data), qos)
+
+    def wait(self, executor, unmatched, wait_for, timeout: float) -> None:
+        """Spin until `unmatched()` is empty, announce, then until `wait_for` have announced."""
+        deadline = time.monotonic() + timeout
+        announced = False
+        while True:
+            missing = unmatched()
+            if not missing and not announced:
+                self.pub.publish(self._msg(data=self.name))
+                announced = True
+            absent = sorted(set(wait_for) - self.ready)
+            if announced and not absent:
+                return
+            if time.monotonic() > deadline:
+                what = missing + [f'node {n} not ready' for n in absent]
+                raise RuntimeError(f'start-up barrier: after {timeout:.0f} s: ' + ', '.join(what))
+            executor.spin_once(timeout_sec=0.05)
 
 
 def make_executor():
@@ -65,12 +116,23 @@ def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
         startup_timeout = param(node, 'startup_timeout', 60.0)
         if stall_timeout <= 0 or startup_timeout <= 0:
             raise ConfigError('parameter stall_timeout/startup_timeout: must be > 0')
+        null = param(node, 'null_compute', False)
+        min_subs = param(node, 'min_subscribers', -1)
         scn = load(path)
         ls, is_source, on_idle = setup(node, scn)
+        if min_subs >= 0:   # node run outside the full graph (replay, tests)
+            ls.expected = {n: min_subs for n in ls.expected}
+        if null:   # benchmark baseline: same topics, types and hops, trivial computation
+            zeros = [(t.name, (0.0,) * (0 if t is C.CLOCK else len(t.fields)))
+                     for t in ls.outputs]
+            ls.compute = lambda k, vals: zeros
         ex = make_executor()
         ex.add_node(node)
-        if ls.enabled:
-            ls.wait_matched(ex, startup_timeout)
+        wait_ready = [n for n in param(node, 'wait_ready', ['']) if n]
+        barrier = ReadyBarrier(node, node_name_of(node))
+        barrier.wait(ex, lambda: ls.unmatched_inputs() + (ls.unmatched() if ls.enabled else []),
+                     wait_ready if is_source else (), startup_timeout)
+        ls.last_progress = time.monotonic()
         if is_source:
             ls.run_step(0, [i.initial for i in ls.inputs])
         while not ls.done:
@@ -82,7 +144,10 @@ def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
         from rclpy.duration import Duration
         for p in ls.pubs.values():
             p.wait_for_all_acked(Duration(seconds=5.0))
-        node.get_logger().info(f'run complete: {ls.next_k} steps, {ls.refused} refused')
+        dt = (ls.t_done or time.monotonic()) - (ls.t_first or time.monotonic())
+        rate = ls.next_k / dt if dt > 0 else float('nan')
+        node.get_logger().info(f'run complete: {ls.next_k} steps in {dt:.2f} s '
+                               f'({rate:.0f} steps/s), {ls.refused} refused')
     except (ScenarioError, ConfigError) as e:
         print(f'{node_name}: {e}', file=sys.stderr)
         code = 2

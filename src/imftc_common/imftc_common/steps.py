@@ -12,10 +12,22 @@ from __future__ import annotations
 from imftc_common import contract as C
 
 
+SCENARIO_METADATA = 'imftc_scenario'
+
+
+def scenario_metadata(scn) -> dict:
+    """The run's scenario, stored in every bag (graph and simulator alike) so that a bag can be
+    replayed or re-observed without the file it was made from."""
+    import pathlib
+    return {'name': scn.run.name, 'yaml': pathlib.Path(scn.path).read_text()}
+
+
 class StepWriter:
     """Buffer messages per step; write complete steps in canonical topic order."""
 
-    def __init__(self, writer, Ts_ns: int, topics=C.ALL_TOPICS):
+    def __init__(self, writer, Ts_ns: int, topics=C.ALL_TOPICS, scenario=None):
+        if scenario is not None:
+            writer.add_metadata(SCENARIO_METADATA, scenario_metadata(scenario))
         self.writer = writer
         self.Ts_ns = Ts_ns
         self.topics = tuple(topics)

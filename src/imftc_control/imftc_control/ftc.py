@@ -45,6 +45,15 @@ class FTCParams:
     include_dc: bool = True             # estimate an offset too
     q: float = 1.0e-3                   # exosystem process noise (per state, per step)
     r: float = 1.0                      # fault-measurement noise (relative)
+    # Bandwidth rule for q/r (the gain only depends on the ratio): the estimator must pass the
+    # fault tones and NOT the stator fundamental, where the observer's own model error lives.
+    # The current model is driven by the observer's flux/speed; an observer that "explains" a
+    # correction error by a speed/flux error (the LO's fast PI adaptation does, ~10 rad/s per A)
+    # makes the model reproduce it at the fundamental; if the estimator passes that, the
+    # correction feeds the observer its own prediction (it goes blind) and the loop drifts.
+    # Gain of z -> f_next at 25.5 Hz (80 rad/s) with tones 15/35 Hz: q=1e-3: 0.77, 1e-5: 0.15,
+    # 1e-6: 0.05 (time constant ~0.3 s). paper.yaml uses 1e-6 (LO-FTC diverged at 1e-3, 1e-5);
+    # the dynamics class, whose measurement is a 1/Ts-amplified difference, needs 1e-7.
 
     def validate(self, prefix: str = 'ftc') -> None:
         if self.fault_class not in FAULT_CLASSES:
@@ -146,11 +155,20 @@ class FaultTolerance:
     fast and stable (a1 ~ -97 1/s) and their parameters are the best known of the machine, so
     the model reproduces the true current within ~0.02 A in healthy operation.
 
-    * sensor faults: the model runs open loop from its own previous value (never from the
-      measurement), so y - i_model = sensor fault + model error;
-    * dynamics faults: the model makes the one-step prediction from the (corrected) measured
-      current of the previous sample with the disturbance d already compensated, so
-      (y - i_model)/Ts is what the model still misses of f_s.
+    * residual and detection (both fault classes): the model runs open loop from its own
+      previous value (never from the measurement), so y - i_model = sensor fault + model
+      error, or, for a dynamics fault, the response of the current dynamics (pole a1 ~ -97 /s)
+      to the uncompensated part of f_s (300 A/s at 15 Hz -> ~2 A). Earlier the dynamics class
+      detected on the one-step prediction error, which is only Ts*f_s = 0.06 A (below the
+      0.3 A threshold): detection came by noise, 1.4-7 s late (measured);
+    * sensor reconstruction: the estimator is driven by that open-loop residual;
+    * dynamics reconstruction: a one-step prediction from the measured current of the previous
+      sample with the disturbance d already compensated, so (y - i_pred)/Ts is what the model
+      still misses of f_s.
+
+    Stability of the measurement-correction loop (see FTCParams.q): the estimator's gain at
+    the stator fundamental must be small, since there the residual carries the observer's own
+    flux/speed error, not the fault.
     """
 
     def __init__(self, params: FTCParams, Ts: float, coeffs):
@@ -199,12 +217,9 @@ class FaultTolerance:
         e0 = self._emf(self._x_prev) if self._x_prev is not None else e1
         w_a = self._w[0] + 0.5 * (e0[0] + e1[0])
         w_b = self._w[1] + 0.5 * (e0[1] + e1[1])
-        if sensor:
-            m_a = Ad * self.i_model[0] + Bd * w_a
-            m_b = Ad * self.i_model[1] + Bd * w_b
-        else:
-            m_a = Ad * self._y_prev[0] + Bd * w_a
-            m_b = Ad * self._y_prev[1] + Bd * w_b
+        # open-loop model (both fault classes): residual and detection, eq. 39
+        m_a = Ad * self.i_model[0] + Bd * w_a
+        m_b = Ad * self.i_model[1] + Bd * w_b
         self.i_model = (m_a, m_b)
         r_a = y_a - m_a
         r_b = y_b - m_b
@@ -219,8 +234,11 @@ class FaultTolerance:
             self.f_next = (na, nb) if active else (0.0, 0.0)
             self._y_prev = (y_a - self.f_next[0], y_b - self.f_next[1])
         else:
+            # one-step prediction from the previous measured current (reconstruction only)
+            p_a = y_a - (Ad * self._y_prev[0] + Bd * w_a)
+            p_b = y_b - (Ad * self._y_prev[1] + Bd * w_b)
             d_a, d_b = self.d_next                               # what the plant model used
-            fa, fb, na, nb = self.estimator.step(d_a + r_a / self.Ts, d_b + r_b / self.Ts)
+            fa, fb, na, nb = self.estimator.step(d_a + p_a / self.Ts, d_b + p_b / self.Ts)
             self.f_hat = (fa, fb)
             if active:
                 self.d_next = (na, nb)

@@ -97,6 +97,7 @@ def setup(node, scn):
 
     node.create_subscription(C.msg_class(C.ESTIMATE.type_name), C.ESTIMATE.name, on_estimate,
                              qos, raw=True)
+    ls.own_subscriptions[C.ESTIMATE.name] = 1
     node.create_subscription(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name, on_handover,
                              qos, raw=True)
 

@@ -1,0 +1,119 @@
+"""Unit tests of the FTC (paper section 5, eq. 39-43): residual, detection, reconstruction.
+
+The plant is the project's InductionMotor driven OPEN LOOP (200 V / 35 Hz, after a DOL start),
+and the FTC is given the TRUE flux/speed as the "observer estimate", so every residual is the
+current model's own error (discretisation) plus the injected noise/fault.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from imftc_control.ftc import (FaultTolerance, FTCParams, exosystem, steady_state_gain)
+from imftc_plant.motor import InductionMotor, MotorParams
+
+MOTOR = MotorParams()
+COEF = MOTOR.coefficients()
+TS = 200e-6
+T0 = 0.6                      # DOL start settled
+TONES = ((15.0, 0.6, 0.0), (35.0, 0.4, 0.5))   # the paper scenario's fault (Hz, A, rad)
+
+
+def harmonic(t):
+    """Paper eq. 7: F_1 = sum A sin(w t + phi), F_2 = sum A cos(w t + phi)."""
+    fa = sum(A * math.sin(2 * math.pi * f * t + ph) for f, A, ph in TONES)
+    fb = sum(A * math.cos(2 * math.pi * f * t + ph) for f, A, ph in TONES)
+    return fa, fb
+
+
+def run(params, T, t_fault=math.inf, sensor_scale=0.0, dyn_scale=0.0, noise=0.02, seed=0):
+    """Plant + FTC (with the true state as estimate). Returns per-sample arrays t, residual,
+    detected, f_next (2), true sensor fault (2)."""
+    plant = InductionMotor(MOTOR, n_sub=2)
+    rng = np.random.default_rng(seed)
+    ftc = FaultTolerance(params, TS, COEF)
+    n = int(round(T / TS))
+    V, w = 200.0, 2 * math.pi * 35.0
+    x = [0.0] * 6
+    out = []
+    started = False
+    for k in range(n):
+        t = k * TS
+        fa, fb = harmonic(t) if t >= t_fault else (0.0, 0.0)
+        if started:
+            ya = x[0] + sensor_scale * fa + noise * rng.standard_normal()
+            yb = x[1] + sensor_scale * fb + noise * rng.standard_normal()
+            ftc.step(ya, yb, x[:5])
+            out.append((t, ftc.residual, float(ftc.detected), ftc.f_next[0], ftc.f_next[1],
+                        sensor_scale * fa, sensor_scale * fb))
+        ua, ub = V * math.cos(w * t), V * math.sin(w * t)
+        u_a, u_b = ua + ftc.u_ad[0], ub + ftc.u_ad[1]
+        if t >= T0:
+            if not started:          # the model starts from the true current, first period held
+                ftc.i_model = (x[0], x[1])
+                started = True
+            ftc.hold(x[:5], u_a, u_b)
+        x = list(plant.step(u_a, u_b, 0.0, TS, dyn_scale * fa, dyn_scale * fb))
+    return np.array(out)
+
+
+def test_healthy_residual_below_threshold():
+    """No fault, 0.02 A noise: the model error is discretisation only (trapezoidal back-EMF,
+    ~mA), the residual |r_a| + |r_b| is the noise (rms 0.02 A per axis -> max ~0.15 A over
+    10k samples): it stays below the 0.3 A threshold and nothing is detected."""
+    R = run(FTCParams(q=1e-6), T=2.6)
+    assert R[:, 1].max() < 0.3
+    assert R[:, 2].max() == 0.0
+
+
+def test_sensor_fault_detected_and_reconstructed():
+    """Paper-scenario harmonic sensor fault (15 Hz 0.6 A + 35 Hz 0.4 A) at t = 1.0 s: detected
+    within n_confirm + a few samples; with q = 1e-6 (time constant ~0.3 s) the predicted fault
+    f_next reconstructs it after 1.5 s to within the noise (rms error < 0.05 A vs 1 A peak)."""
+    R = run(FTCParams(q=1e-6, frequencies_hz=(15.0, 35.0)), T=2.6, t_fault=1.0,
+            sensor_scale=1.0)
+    t = R[:, 0]
+    t_det = t[np.argmax(R[:, 2] > 0.5)]
+    assert R[:, 2].max() == 1.0 and 1.0 <= t_det < 1.0 + 0.01
+    last = t > 2.3
+    err = np.hypot(R[last, 3] - R[last, 5], R[last, 4] - R[last, 6])
+    assert math.sqrt(np.mean(err ** 2)) < 0.05
+
+
+def test_dynamics_fault_detected_quickly():
+    """A 300 A/s + 200 A/s harmonic in the current dynamics (eq. 1, the paper_dynamics_fault
+    scenario) drives the open-loop model residual to ~2 A (300 A/s through the a1 ~ -97 /s
+    current pole at 15 Hz): detected within 10 ms. (The one-step prediction error is only
+    Ts*f_s = 0.06 A, under the threshold: that is why detection uses the open-loop model.)"""
+    R = run(FTCParams(fault_class='dynamics', q=1e-7, frequencies_hz=(15.0, 35.0)),
+            T=1.2, t_fault=1.0, dyn_scale=500.0)
+    t = R[:, 0]
+    assert R[t < 1.0, 2].max() == 0.0
+    t_det = t[np.argmax(R[:, 2] > 0.5)]
+    assert R[:, 2].max() == 1.0 and t_det < 1.01
+
+
+@pytest.mark.parametrize('q, max_gain', [(1e-6, 0.1), (1e-7, 0.05)])
+def test_estimator_passes_tones_not_the_fundamental(q, max_gain):
+    """Loop-stability rule of FTCParams.q: unit gain z -> f_next at the fault tones, small gain
+    at the stator fundamental (25.5 Hz at 80 rad/s mech., p = 2), where the residual carries
+    the observer's own flux/speed error. q = 1e-3 (old default) passes 77 % there."""
+    Phi, Th = exosystem((15.0, 35.0), True, TS)
+    L = steady_state_gain(Phi, Th, q, 1.0)
+    M = Phi - np.outer(Phi @ L, Th)
+    PL = Phi @ L
+
+    def gain(f):
+        z = np.exp(1j * 2 * math.pi * f * TS)
+        return abs(Th @ np.linalg.solve(z * np.eye(len(L)) - M, PL))
+
+    for f in (0.0, 15.0, 35.0):
+        assert abs(gain(f) - 1.0) < 1e-3
+    assert gain(2 * 80.0 / (2 * math.pi)) < max_gain
+    assert gain(2 * 80.0 / (2 * math.pi)) > 0.0
+    L3 = steady_state_gain(Phi, Th, 1e-3, 1.0)
+    M3 = Phi - np.outer(Phi @ L3, Th)
+    z = np.exp(1j * 2 * math.pi * 25.5 * TS)
+    assert abs(Th @ np.linalg.solve(z * np.eye(len(L3)) - M3, Phi @ L3)) > 0.5

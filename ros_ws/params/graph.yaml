@@ -1,12 +1,7 @@
-# ROS 2 parameters shared by every node of the graph (scripts/run_graph.sh passes this file with
-# --params-file; the scenario path and per-node choices are given on the command line).
+# ROS 2 parameters shared by every node of the graph. scripts/run_graph.sh passes this file with
+# --params-file; the per-run choices (scenario, observer, ftc, realtime factor, output) are given
+# on its command line, which is why they do not appear here.
 /**:
   ros__parameters:
     stall_timeout: 5.0      # s without a completed step before a node gives up (peer lost)
     startup_timeout: 60.0   # s for discovery and the start-up barrier
-plant:
-  ros__parameters:
-    realtime_factor: 0.0    # 0: as fast as the lockstep goes; 1.0: paced to the wall clock
-controller:
-  ros__parameters:
-    ftc: true

@@ -75,6 +75,7 @@ class Lockstep:
         self.buffers = [dict() for _ in self.inputs]
         self.refused = 0
         self.t_first = self.t_done = None   # wall time of the first and of the last step
+        self.first_computed = 0
         self.decoders = [C.codec(i.topic) for i in self.inputs]
         qos = C.qos_profile()
         self.subs = []
@@ -171,6 +172,7 @@ class Lockstep:
         """Compute and publish step k (also called directly by a source node at k = 0)."""
         if self.t_first is None:
             self.t_first = time.monotonic()
+            self.first_computed = k
         outputs = self.compute(k, vals)
         stamp = k * self.Ts_ns
         for name, values in outputs:

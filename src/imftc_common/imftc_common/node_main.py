@@ -91,8 +91,11 @@ def make_executor():
     return EventsExecutor()
 
 
-def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
-    """Run one lockstep node. `setup(node, scn) -> (lockstep, is_source, on_idle)`."""
+def run(node_name: str, setup, argv=None, node_class=None) -> int:
+    """Run one lockstep node. `setup(node, scn) -> (lockstep, is_source, on_idle)`.
+
+    node_class: a Node subclass to instantiate with the node name (default: a plain Node).
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     argv = sys.argv if argv is None else argv
@@ -104,11 +107,7 @@ def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
     node = None
     code = 0
     try:
-        if lifecycle:
-            from rclpy.lifecycle import LifecycleNode
-            node = LifecycleNode(node_name)
-        else:
-            node = rclpy.create_node(node_name)
+        node = node_class(node_name) if node_class is not None else rclpy.create_node(node_name)
         path = param(node, 'scenario', '')
         if not path:
             raise ConfigError('parameter scenario: required (path to a scenario YAML)')
@@ -144,10 +143,14 @@ def run(node_name: str, setup, argv=None, lifecycle: bool = False) -> int:
         from rclpy.duration import Duration
         for p in ls.pubs.values():
             p.wait_for_all_acked(Duration(seconds=5.0))
-        dt = (ls.t_done or time.monotonic()) - (ls.t_first or time.monotonic())
-        rate = ls.next_k / dt if dt > 0 else float('nan')
-        node.get_logger().info(f'run complete: {ls.next_k} steps in {dt:.2f} s '
-                               f'({rate:.0f} steps/s), {ls.refused} refused')
+        if ls.t_first is None:
+            node.get_logger().info(f'run complete (standby throughout), {ls.refused} refused')
+        else:
+            done = ls.t_done if ls.t_done is not None else time.monotonic()
+            n = ls.next_k - ls.first_computed
+            node.get_logger().info(f'run complete: {n} steps in {done - ls.t_first:.2f} s '
+                                   f'({n / max(done - ls.t_first, 1e-9):.0f} steps/s), '
+                                   f'{ls.refused} refused')
     except (ScenarioError, ConfigError) as e:
         print(f'{node_name}: {e}', file=sys.stderr)
         code = 2

@@ -117,8 +117,7 @@ def setup(node, scn):
             node.get_logger().info(f'deactivated before step {k0}')
         return TransitionCallbackReturn.SUCCESS
 
-    node.on_activate = on_activate
-    node.on_deactivate = on_deactivate
+    node.hooks = {'activate': on_activate, 'deactivate': on_deactivate}
     node.trigger_configure()
     if active:
         ls.enabled = True
@@ -126,5 +125,22 @@ def setup(node, scn):
     return ls, False, None
 
 
+def _node_class():
+    from rclpy.lifecycle import LifecycleNode
+
+    class ObserverNode(LifecycleNode):
+        """Lifecycle node whose activate/deactivate transitions run the hand-over hooks."""
+
+        hooks = {}
+
+        def on_activate(self, state):
+            return self.hooks['activate'](state)
+
+        def on_deactivate(self, state):
+            return self.hooks['deactivate'](state)
+
+    return ObserverNode
+
+
 def main(argv=None):
-    sys.exit(run('observer', setup, argv, lifecycle=True))
+    sys.exit(run('observer', setup, argv, node_class=_node_class()))

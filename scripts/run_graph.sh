@@ -44,6 +44,7 @@ t0=$SECONDS
 [ $quiet = 1 ] || echo "run_graph: domain $ROS_DOMAIN_ID, scenario $(basename "$scenario"), observer $observer, ftc $ftc -> $out" >&2
 node recorder imftc_bringup recorder_node -p "out:=$out"
 node plant imftc_plant plant_node -p "realtime_factor:=$realtime" \
+  -p "progress_period:=${IMFTC_PROGRESS_PERIOD:-2.0}" \
   -p "wait_ready:=[recorder,fault_injector,ev,controller,observer_lo,observer_ekf]"
 node fault_injector imftc_plant fault_injector_node
 node ev imftc_ev ev_node

@@ -50,7 +50,10 @@ from imftc_common.bag import (  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 SEP = '=' * 80 + '\n'
-SHARE = pathlib.Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]) / 'share'
+def _share(pkg):
+    from ament_index_python.packages import get_package_share_directory
+    return pathlib.Path(get_package_share_directory(pkg)).parent
+
 TYPES = {
     '/clock': 'rosgraph_msgs/msg/Clock',
     '/motor/state': 'sensor_msgs/msg/JointState',
@@ -60,7 +63,7 @@ TYPES = {
 
 
 def msg_text(pkg, name):
-    return (SHARE / pkg / 'msg' / f'{name}.msg').read_bytes().decode()
+    return (_share(pkg) / pkg / 'msg' / f'{name}.msg').read_bytes().decode()
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ def setup(node, scn):
     realtime = param(node, 'realtime_factor', 0.0)
     if realtime < 0:
         raise ConfigError('parameter realtime_factor: must be >= 0 (0 = as fast as possible)')
-    tick = progress_printer(node, Ts, N)
+    tick = progress_printer(node, Ts, N, param(node, 'progress_period', 2.0))
     pace = {'t0': None, 'misses': 0}
 
     def compute(k, vals):

@@ -1,0 +1,285 @@
+"""The node graph, with real node processes (issue: ROS 2 node graph)."""
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import time
+
+import pytest
+
+from conftest import SMOKE, node_exe, plant_progress, script, wait_until
+
+from imftc_common import contract as C
+from imftc_common.bag import BagReader
+
+N_SMOKE = 5000          # smoke.yaml: 1 s at Ts = 200 us -> steps 0..5000
+
+
+def run_sim(tmp_path, observer='ekf', scenario=SMOKE, ftc=True):
+    out = tmp_path / f'sim_{observer}.mcap'
+    args = ['python', '-m', 'imftc_bringup.sim', '--scenario', str(scenario), '--observer',
+            observer, '--out', str(out), '--quiet'] + ([] if ftc else ['--no-ftc'])
+    subprocess.run(args, check=True, timeout=300)
+    return out
+
+
+def test_smoke_graph_equals_monolithic_simulator(procs, tmp_path):
+    bag = tmp_path / 'graph.mcap'
+    g = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
+                                  '--observer', 'ekf', '--out', bag])
+    assert g.wait(timeout=300) == 0, g.text()
+    sim = run_sim(tmp_path)
+    # Same stages, same inputs, same order, exact codec, canonical step order: same bytes.
+    assert bag.read_bytes() == sim.read_bytes()
+    r = BagReader(bag)
+    assert r.counts() == {t.name: N_SMOKE + 1 for t in C.ALL_TOPICS}
+    # independent strict readers decode every message
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as ar:
+        n = sum(1 for c, _t, raw in ar.messages() if ar.deserialize(raw, c.msgtype) is not None)
+    assert n == (N_SMOKE + 1) * len(C.ALL_TOPICS)
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(bag, 'rb') as f:
+        m = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()])
+                .iter_decoded_messages())
+    assert m == n
+
+
+def slow_graph(procs, tmp_path, observer='lo', realtime='0.05', name='run_graph'):
+    """A graph paced to 1/20 of real time (20 s for smoke.yaml): long enough to act on it."""
+    bag = tmp_path / f'{name}.mcap'
+    env = dict(procs.env, IMFTC_PROGRESS_PERIOD='0.2')
+    g = procs.start(name, ['bash', script('run_graph.sh'), '--scenario', SMOKE, '--observer',
+                           observer, '--out', bag, '--realtime', realtime], env=env)
+    plant_log = bag.with_suffix('.logs') / 'plant.log'
+    return g, bag, plant_log
+
+
+def node_pid(name: str, bag) -> int:
+    """PID of a graph node (matched by its node name and this run's output path)."""
+    out = subprocess.run(['pgrep', '-f', f'__node:={name} .*'], capture_output=True, text=True)
+    for pid in out.stdout.split():
+        cmd = open(f'/proc/{pid}/cmdline', 'rb').read().replace(b'\0', b' ').decode()
+        if str(SMOKE) in cmd and f'__node:={name} ' in cmd:
+            return int(pid)
+    raise AssertionError(f'no process for node {name}')
+
+
+def children(pid: int):
+    """The node processes run_graph.sh started (its children running a ROS node)."""
+    out = subprocess.run(['pgrep', '-P', str(pid)], capture_output=True, text=True)
+    pids = []
+    for p in out.stdout.split():
+        try:
+            cmd = open(f'/proc/{p}/cmdline', 'rb').read()
+        except FileNotFoundError:
+            continue
+        if b'__node:=' in cmd:
+            pids.append(int(p))
+    return pids
+
+
+def alive(pids):
+    import os
+    out = []
+    for p in pids:
+        try:
+            os.kill(p, 0)
+            out.append(p)
+        except ProcessLookupError:
+            pass
+    return out
+
+
+def test_killed_node_stops_the_run_and_leaves_a_readable_bag(procs, tmp_path):
+    g, bag, plant_log = slow_graph(procs, tmp_path)
+    wait_until(lambda: plant_progress(plant_log) > 0.1, 120, 'the run to reach t = 0.1 s')
+    victim = node_pid('observer_lo', bag)
+    import os
+    os.kill(victim, signal.SIGKILL)
+    t0 = time.monotonic()
+    rc = g.wait(timeout=30)
+    assert time.monotonic() - t0 < 2.0, 'run_graph took more than 2 s to stop'
+    assert rc != 0
+    assert re.search(r"node 'observer_lo' exited with code", g.text()), g.text()
+    # the recorder was stopped cleanly: a finalised bag with every complete step
+    r = BagReader(bag)
+    counts = r.counts()
+    k_last = min(counts.values())
+    assert 0 < k_last < N_SMOKE + 1
+    steps = {}
+    for topic, _ty, stamp, _data in r.messages():
+        steps.setdefault(topic, []).append(stamp)
+    Ts_ns = 200_000
+    for topic, stamps in steps.items():
+        assert stamps[:k_last] == [k * Ts_ns for k in range(k_last)], topic
+
+
+def test_sigint_stops_every_node_within_5_s_and_finalises_the_bag(procs, tmp_path):
+    g, bag, plant_log = slow_graph(procs, tmp_path)
+    wait_until(lambda: plant_progress(plant_log) > 0.05, 120, 'the run to start')
+    nodes = children(g.pid)
+    assert len(nodes) == 7, nodes
+    g.signal(signal.SIGINT)
+    t0 = time.monotonic()
+    rc = g.wait(timeout=30)
+    assert time.monotonic() - t0 < 5.0
+    assert rc == 130
+    assert not alive(nodes), 'node processes left running'
+    r = BagReader(bag)          # finalised: summary and indexes present (no truncated mode)
+    assert min(r.counts().values()) > 0
+
+
+def test_runtime_swap_every_step_once_and_bounded_speed_deviation(procs, tmp_path):
+    import numpy as np
+    from imftc_bringup.report import load_run
+    g, bag, plant_log = slow_graph(procs, tmp_path, observer='lo', realtime='0.1')
+    wait_until(lambda: plant_progress(plant_log) > 0.5, 120, 'the run to reach t = 0.5 s')
+    sw = subprocess.run(['bash', script('swap_observer.sh'), 'ekf'], env=procs.env,
+                        capture_output=True, text=True, timeout=60)
+    assert sw.returncode == 0, sw.stderr
+    k0 = int(re.search(r'lo -> ekf at step (\d+)', sw.stdout).group(1))
+    assert g.wait(timeout=300) == 0, g.text()
+    frames = []
+    stamps = []
+    dec = C.codec(C.ESTIMATE)
+    for _t, _ty, stamp, data in BagReader(bag).messages([C.ESTIMATE.name]):
+        stamps.append(stamp)
+        frames.append(dec.decode(data)[2])
+    assert stamps == [k * 200_000 for k in range(N_SMOKE + 1)]      # every step exactly once
+    assert frames == ['lo'] * k0 + ['ekf'] * (N_SMOKE + 1 - k0)     # named by its maker
+    # Bumpless: over the 50 ms after the swap the real speed stays within 0.05 rad/s of the same
+    # run without a swap (the simulator with LO). The EKF starts from the LO's last estimate;
+    # the estimates then differ by the two observers' noise (~1 rad/s), which the speed loop
+    # (lambda_w = 40 1/s) and the drive-train inertia filter to ~0.01 rad/s (measured); a real
+    # bump (an observer restarting from its initial state) moves the speed by several rad/s.
+    # Afterwards the drive behaves like the EKF drive: at the end of the run it is within
+    # 0.5 rad/s of the EKF-only run (the LO-only run differs from the EKF-only run by ~0.9).
+    run = load_run(bag)
+    lo = load_run(run_sim(tmp_path, 'lo'))
+    ekf = load_run(run_sim(tmp_path, 'ekf'))
+    w = slice(k0, k0 + 250)
+    bump = np.abs(run['omega'][w] - lo['omega'][w]).max()
+    assert bump < 0.05, f'speed deviation in the 50 ms after the swap: {bump:.4f} rad/s'
+    end = np.abs(run['omega'][-500:] - ekf['omega'][-500:]).max()
+    assert end < 0.5, f'speed deviation from the EKF-only run at the end: {end:.3f} rad/s'
+
+
+def plant_alone(procs, extra=()):
+    return procs.start('plant', [node_exe('imftc_plant', 'plant_node'), '--ros-args',
+                                 '-p', f'scenario:={SMOKE}', '-p', 'min_subscribers:=1',
+                                 '-p', 'stall_timeout:=30.0', *extra])
+
+
+class Peer:
+    """An rclpy participant in the test's domain, acting as the plant's neighbours."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain)
+        self.node = rclpy.create_node('test_peer', context=self.ctx)
+        from imftc_common.node_main import make_executor
+        from rclpy.executors import SingleThreadedExecutor
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.states = []
+        qos = C.qos_profile()
+        dec = C.codec(C.MOTOR_STATE)
+        self.node.create_subscription(C.msg_class(C.MOTOR_STATE.type_name), C.MOTOR_STATE.name,
+                                      lambda d: self.states.append(dec.decode(d)), qos, raw=True)
+        self.node.create_subscription(C.msg_class(C.CLOCK.type_name), C.CLOCK.name,
+                                      lambda d: None, qos, raw=True)
+        self.volt = self.publisher(C.VOLTAGE)
+        self.load = self.publisher(C.LOAD_TORQUE)
+        del make_executor
+
+    def publisher(self, topic, node=None):
+        return (node or self.node).create_publisher(C.msg_class(topic.type_name), topic.name,
+                                                    C.qos_profile())
+
+    def spin_until(self, predicate, timeout, what):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.ctx)
+
+
+@pytest.fixture
+def peer(ros_env):
+    t = Peer(int(ros_env['ROS_DOMAIN_ID']))
+    yield t
+    t.close()
+
+
+def test_nan_and_wrong_size_inputs_are_refused_and_never_reach_the_plant(procs, peer):
+    from imftc_common.scenario import load
+    from imftc_plant.stages import PlantStage
+    p = plant_alone(procs)
+    peer.spin_until(lambda: len(peer.states) >= 1 or not p.alive(), 60, 'state(0)')
+    assert peer.states[0][0] == 0
+    venc, lenc = C.codec(C.VOLTAGE), C.codec(C.LOAD_TORQUE)
+    peer.volt.publish(venc.encode(0, (float('nan'), 1.0, 0.0)))         # NaN
+    peer.volt.publish(venc.encode(0, (1.0, 2.0, 0.0))[:-8])             # wrong size
+    peer.load.publish(lenc.encode(0, (float('inf'),)))                  # inf
+    wait_until(lambda: p.text().count('refused message') >= 3, 30, 'three refusals logged')
+    assert len(peer.states) == 1                  # nothing advanced the plant
+    peer.volt.publish(venc.encode(0, (100.0, -50.0, 0.0)))
+    peer.load.publish(lenc.encode(0, (0.5,)))
+    peer.spin_until(lambda: len(peer.states) >= 2, 30, 'state(1)')
+    stage = PlantStage(load(SMOKE))
+    stage.advance(0, 100.0, -50.0, 0.5)
+    assert peer.states[1] == (200_000, stage.state_values())   # exactly the valid inputs
+    assert 'field u_alpha is nan' in p.text() and 'expected 44 bytes, got 36' in p.text()
+
+
+def test_second_publisher_on_voltage_is_detected_and_refused(procs, peer):
+    p = plant_alone(procs)
+    peer.spin_until(lambda: len(peer.states) >= 1, 60, 'state(0)')
+    venc, lenc = C.codec(C.VOLTAGE), C.codec(C.LOAD_TORQUE)
+    peer.volt.publish(venc.encode(0, (10.0, 0.0, 0.0)))
+    peer.load.publish(lenc.encode(0, (0.0,)))
+    peer.spin_until(lambda: len(peer.states) >= 2, 30, 'state(1)')
+    intruder = peer.rclpy.create_node('intruder', context=peer.ctx)
+    ipub = peer.publisher(C.VOLTAGE, intruder)
+    wait_until(lambda: peer.node.count_publishers(C.VOLTAGE.name) >= 2, 30, 'the intruder')
+    ipub.publish(venc.encode(200_000, (300.0, 300.0, 0.0)))
+    assert p.wait(timeout=30) == 1
+    assert 'second publisher on /control/voltage' in p.text()
+    assert '/intruder' in p.text()
+    peer.ex.spin_once(timeout_sec=0.2)
+    assert len(peer.states) == 2                  # the intruder's step never ran
+    intruder.destroy_node()
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--observer', 'xyz'], "unknown observer 'xyz'"),
+    (['--observer', 'lo', '--scenario', '/nonexistent.yaml'], 'scenario file not found'),
+])
+def test_run_graph_rejects_bad_arguments(procs, tmp_path, args, message):
+    base = ['--scenario', str(SMOKE), '--out', str(tmp_path / 'x.mcap')]
+    r = subprocess.run(['bash', script('run_graph.sh')] + base + args, env=procs.env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and message in r.stderr
+
+
+def test_node_with_bad_parameter_exits_with_one_line_naming_it(procs, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    stall_timeout: "soon"\n')
+    r = subprocess.run([node_exe('imftc_plant', 'plant_node'), '--ros-args', '--params-file',
+                        str(bad), '-p', f'scenario:={SMOKE}'], env=procs.env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert 'stall_timeout' in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    r = subprocess.run([node_exe('imftc_observers', 'observer_node'), '--ros-args',
+                        '-p', f'scenario:={SMOKE}', '-p', 'observer:=ukf'], env=procs.env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "unknown observer 'ukf'" in r.stderr

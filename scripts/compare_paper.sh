@@ -40,6 +40,7 @@ while true; do
   running=0; failed=""
   for i in "${!IMFTC_PIDS[@]}"; do
     pid=${IMFTC_PIDS[$i]}
+    [ "$pid" = 0 ] && continue          # finished and checked
     if kill -0 "$pid" 2>/dev/null; then running=$((running + 1)); continue; fi
     wait "$pid"; rc=$?
     [ $rc -eq 0 ] || failed="${IMFTC_NAMES[$i]} (exit $rc: $(tail -n 1 "$run/${IMFTC_NAMES[$i]#graph_}-ftc.out" 2>/dev/null || true))"

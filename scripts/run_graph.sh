@@ -54,13 +54,17 @@ for o in lo ekf; do
   node "observer_$o" imftc_observers observer_node -p "observer:=$o" -p "active:=$active"
 done
 last=""
+finished=()
 while true; do
   for i in "${!IMFTC_PIDS[@]}"; do
     pid=${IMFTC_PIDS[$i]}; name=${IMFTC_NAMES[$i]}
+    [[ " ${finished[*]} " == *" $i "* ]] && continue
     if ! kill -0 "$pid" 2>/dev/null; then
       wait "$pid"; rc=$?
-      if [ "$name" = recorder ] && [ $rc -eq 0 ]; then
-        # run complete: the others finish their last step on their own (bounded wait)
+      if [ $rc -eq 0 ]; then
+        finished+=("$i")
+        [ "$name" = recorder ] || continue   # a node that completed its last step
+        # the recorder has every step: the others finish on their own (bounded wait)
         deadline=$((SECONDS + 10))
         for p in "${IMFTC_PIDS[@]}"; do
           while kill -0 "$p" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.05; done

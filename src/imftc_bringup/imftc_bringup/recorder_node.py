@@ -53,11 +53,17 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
 
         def make_cb(topic):
             name = topic.name
-            dec = C.codec(topic)
+            size = C.codec(topic).size if topic is not C.ESTIMATE else None
 
             def cb(data):
+                # The recorder keeps what was published (consumers validate values); it only
+                # checks the envelope it relies on: CDR header, size and the step stamp.
                 try:
-                    sw.add(name, C.decode_checked(topic, dec, data)[0], bytes(data))
+                    data = bytes(data)
+                    if data[:4] != C.CDR_HEADER or (size is not None and len(data) != size):
+                        raise C.ContractError(f'{name}: not a contract payload '
+                                              f'({len(data)} bytes)')
+                    sw.add(name, C.stamp_of(data), data)
                 except (ValueError, C.ContractError) as e:
                     log.error(f'not recorded: {e}')
                     return

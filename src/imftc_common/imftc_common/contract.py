@@ -152,6 +152,15 @@ def stamp_to_ns(sec: int, nanosec: int) -> int:
     return sec * NS_PER_S + nanosec
 
 
+_STAMP = struct.Struct('<iI')
+
+
+def stamp_of(data: bytes) -> int:
+    """The header stamp (ns) of any contract payload: every type starts with it."""
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * NS_PER_S + nsec
+
+
 class JointStateCodec:
     """Encoder/decoder for one JointState layout (fixed names, fixed frame_id)."""
 
@@ -313,10 +322,17 @@ def codec(topic: Topic):
 
 
 def check_finite(topic: Topic, values) -> None:
-    """Refuse NaN/inf: a non-finite value must never reach a core object."""
+    """Refuse NaN/inf: a non-finite value must never reach a core object.
+
+    One fsum per message: it is non-finite iff some value is (or the sum overflows, which no
+    physical value of this drive comes near); only then is the culprit looked for.
+    """
+    if math.isfinite(math.fsum(values)):
+        return
     for name, v in zip(topic.fields, values):
         if not math.isfinite(v):
             raise ContractError(f'{topic.name}: field {name} is {v!r}')
+    raise ContractError(f'{topic.name}: values overflow ({values!r})')
 
 
 def decode_checked(topic: Topic, dec, data: bytes):

@@ -32,7 +32,7 @@ SUBSCRIBERS = {
     C.MOTOR_STATE.name: ('fault_injector', 'ev', 'recorder'),
     C.CURRENT_MEASURED.name: ('observer_lo', 'observer_ekf', 'controller', 'recorder'),
     C.FAULT_TRUTH.name: ('recorder',),
-    C.ESTIMATE.name: ('controller', 'recorder', 'standby observer'),
+    C.ESTIMATE.name: ('controller', 'recorder'),
     C.VOLTAGE.name: ('plant', 'observer_lo', 'observer_ekf', 'recorder'),
     C.FTC.name: ('observer_lo', 'observer_ekf', 'recorder'),
     C.REFERENCE.name: ('controller', 'recorder'),
@@ -91,6 +91,8 @@ class Lockstep:
             dec = C.codec(t)
             self.encoders[t.name] = dec.encoder(frame_id) if hasattr(dec, 'encoder') else dec
         self.own_subscriptions = {}   # topic -> subscriptions of this node on its own output
+        self.standby_window = None    # steps of inputs a disabled (standby) node keeps
+        self.last_standby = [-1] * len(self.inputs)
         exp = expected_subscribers or {}
         self.expected = {t.name: exp.get(t.name, len(SUBSCRIBERS[t.name])) for t in self.outputs}
 
@@ -118,15 +120,15 @@ class Lockstep:
         Ts_ns = self.Ts_ns
         lag = inp.lag
 
-        count = self.node.count_publishers
         single = inp.single_publisher
+        sub_of = self.subs
 
         def callback(data):
             # A message cannot be attributed to its publisher in these rclpy wheels (no
             # publisher_gid in the message info), so a second publisher on a single-source input
             # is refused as a whole: nothing more from that topic is used and the node stops
             # (a drive that does not know who commands it must not keep running).
-            if single and count(topic.name) > 1:
+            if single and sub_of[idx].get_publisher_count() > 1:   # matched writers, ~1 us
                 self.refused += 1
                 names = ', '.join(sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
                                          for i in self.node.get_publishers_info_by_topic(
@@ -141,8 +143,14 @@ class Lockstep:
             stamp = out[0]
             j, rem = divmod(stamp, Ts_ns)
             k = j + lag
-            if not self.enabled and not rem and k < self.next_k:
-                return   # inactive observer: a step already estimated by the active one
+            if not self.enabled:
+                if rem:
+                    return
+                self.last_standby[idx] = k
+                if self.standby_window is not None:   # standby: keep only the recent steps
+                    self._prune(k - self.standby_window)
+                if k < self.next_k:
+                    return
             if rem or k < self.next_k or k in buf:
                 self.refused += 1
                 why = 'not on the sample grid' if rem else 'duplicate or late'
@@ -151,6 +159,13 @@ class Lockstep:
             buf[k] = out[1] if len(out) == 2 else (out[1], out[2])
             self._advance()
         return callback
+
+    def _prune(self, below: int) -> None:
+        if below > self.next_k:
+            self.next_k = below
+            for buf in self.buffers:
+                for j in [j for j in buf if j < below]:
+                    del buf[j]
 
     def _advance(self) -> None:
         while self.enabled and not self.done:

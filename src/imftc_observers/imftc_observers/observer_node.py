@@ -9,8 +9,8 @@ two lifecycle transitions (scripts/swap_observer.sh):
   resets its filter to that estimate (bumpless) and computes from exactly that step on.
 
 So every step is estimated exactly once, at a step boundary; the estimate's frame_id names the
-observer that made it. While inactive, a node follows the published estimates (to know the step
-and to end with the run) and keeps only the inputs of steps not yet estimated.
+observer that made it. While inactive, a node keeps the inputs of the most recent steps only, and
+ends with the run once every input has delivered the last step.
 """
 from __future__ import annotations
 
@@ -20,6 +20,8 @@ from imftc_common import contract as C
 from imftc_common.lockstep import Input, Lockstep
 from imftc_common.node_main import ConfigError, param, run
 from imftc_observers.stages import ObserverStage
+
+STANDBY_WINDOW = 64
 
 
 def setup(node, scn):
@@ -44,30 +46,18 @@ def setup(node, scn):
                    Input(C.FTC, lag=1, initial=(0.0,) * len(C.FTC.fields))],
                   [C.ESTIMATE], compute, frame_id=name)
     ls.enabled = False
+    # Standby: keep the inputs of the last STANDBY_WINDOW steps (a take-over starts at most one
+    # step after the newest input), and end with the run once every input delivered step N.
+    ls.standby_window = STANDBY_WINDOW
+
+    def standby_idle():
+        if not ls.enabled and min(k - i.lag for k, i in zip(ls.last_standby, ls.inputs)) >= N:
+            ls.done = True
     qos = C.qos_profile()
     handover_pub = node.create_publisher(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name, qos)
     handover_enc = C.codec(C.HANDOVER).encoder(name)
-    est_dec = C.codec(C.ESTIMATE)
     ho_dec = C.codec(C.HANDOVER)
     pending = {'handover': None, 'want_active': False}
-
-    def prune(below: int) -> None:
-        ls.next_k = max(ls.next_k, below)
-        for buf in ls.buffers:
-            for k in [k for k in buf if k < ls.next_k]:
-                del buf[k]
-
-    def on_estimate(data):
-        try:
-            stamp, _vals, frame = C.decode_checked(C.ESTIMATE, est_dec, data)
-        except C.ContractError as e:
-            node.get_logger().error(f'refused estimate: {e}')
-            return
-        k = stamp // scn.run.Ts_ns
-        if not ls.enabled:
-            prune(k + 1)
-            if k >= N:
-                ls.done = True
 
     def take_over():
         ho = pending['handover']
@@ -76,7 +66,7 @@ def setup(node, scn):
         k0 = int(vals[-1])
         if k0 > 0:
             stage.reset(vals[:-1])
-        prune(k0)
+        ls._prune(k0)
         ls.next_k = k0
         ls.enabled = True
         node.get_logger().info(f'active from step {k0} (hand-over from {frame})')
@@ -95,9 +85,6 @@ def setup(node, scn):
         if pending['want_active'] and not ls.enabled:
             take_over()
 
-    node.create_subscription(C.msg_class(C.ESTIMATE.type_name), C.ESTIMATE.name, on_estimate,
-                             qos, raw=True)
-    ls.own_subscriptions[C.ESTIMATE.name] = 1
     node.create_subscription(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name, on_handover,
                              qos, raw=True)
 
@@ -122,7 +109,7 @@ def setup(node, scn):
     if active:
         ls.enabled = True
         node.trigger_activate()
-    return ls, False, None
+    return ls, False, standby_idle
 
 
 def _node_class():

@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # Run the drive as a ROS 2 node graph (one process per node) and record it to an MCAP bag.
 #   scripts/run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
+#                        [--wrap NODE=COMMAND ...]
+# --wrap runs a node under a command prefix, e.g. --wrap plant="ip netns exec hostA" to put it on
+# another (network-namespace) host: docs/multihost.md.
 # Shows progress, stops every node it started (also on Ctrl-C), exits non-zero naming the node
 # that failed. ROS_DOMAIN_ID / ROS_AUTOMATIC_DISCOVERY_RANGE are taken from the environment
 # (default: domain 42, LOCALHOST).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 usage() { echo "usage: run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime FACTOR]" >&2; exit 2; }
-scenario=""; observer=""; ftc=true; out=""; realtime=0.0; quiet=0; null=false
+scenario=""; observer=""; ftc=true; out=""; realtime=0.0; quiet=0; null=false; wraps=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenario) scenario=${2:-}; shift 2 ;;
@@ -17,6 +20,7 @@ while [ $# -gt 0 ]; do
     --realtime) realtime=${2:-}; shift 2 ;;
     --quiet) quiet=1; shift ;;
     --null) null=true; shift ;;   # benchmark baseline (scripts/bench_graph.sh)
+    --wrap) wraps+=("${2:-}"); shift 2 ;;
     -h|--help) usage ;;
     *) echo "run_graph: unknown argument '$1'" >&2; usage ;;
   esac
@@ -33,9 +37,13 @@ scenario=$(readlink -f "$scenario"); mkdir -p "$(dirname "$out")"; out=$(readlin
 logs="${out%.mcap}.logs"; rm -rf "$logs"; mkdir -p "$logs"
 params="$ROOT/ros_ws/params/graph.yaml"
 inst="$ROOT/ros_ws/install"
+wrap_of() {  # the --wrap prefix of node $1 (word-split on purpose)
+  local w; for w in "${wraps[@]}"; do [ "${w%%=*}" = "$1" ] && echo "${w#*=}"; done; return 0
+}
 node() {  # name package executable extra-ros-args...
   local name=$1 pkg=$2 exe=$3; shift 3
-  imftc_start "$name" "$logs/$name.log" "$inst/$pkg/lib/$pkg/$exe" --ros-args -r "__node:=$name" \
+  # shellcheck disable=SC2046
+  imftc_start "$name" "$logs/$name.log" $(wrap_of "$name") "$inst/$pkg/lib/$pkg/$exe" --ros-args -r "__node:=$name" \
     --params-file "$params" -p "scenario:=$scenario" "$@" $( [ "$name" = recorder ] || echo -p null_compute:=$null )
 }
 finish() { imftc_stop_all 5; }

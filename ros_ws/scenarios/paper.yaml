@@ -31,6 +31,15 @@ faults:
       components:
         - {frequency_hz: 15.0, amplitude: 0.6, phase: 0.0}
         - {frequency_hz: 35.0, amplitude: 0.4, phase: 0.5}
+observers:
+  ekf:
+    # Speed random walk sized to the scenario's mechanics (ramps of 40 rad/s^2 on the vehicle
+    # load): q_omega = 2e-3 (0.045 rad/s per step = 5x the ramp acceleration) instead of the
+    # bare-rotor default 5e-2. With 5e-2 the EKF's flux/speed loop is so wide at the 9.5/10.5 Hz
+    # beat between the fault tones and the stator frequency that the current model it drives
+    # reproduces the correction error (loop gain ~ -1 at 35 Hz): EKF-FTC grew slowly from ~17 s
+    # and diverged at ~28 s on a 40 s run (docs/ftc.md).
+    q: [1.0e-5, 1.0e-5, 1.0e-8, 1.0e-8, 2.0e-3]
 controller:
   mode: iolc
   iolc: {lambda_phi: 150.0, lambda_w: 40.0, Vdc: 540.0, integral: true, zoh_compensation: true}

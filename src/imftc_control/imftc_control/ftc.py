@@ -45,10 +45,6 @@ class FTCParams:
     include_dc: bool = True             # estimate an offset too
     q: float = 1.0e-3                   # exosystem process noise (per state, per step)
     r: float = 1.0                      # fault-measurement noise (relative)
-    # Dynamics class only: process noise of the residual state of the augmented estimator
-    # (DynamicsFaultEstimator), i.e. the one-step current-model error (A^2 per step) that the
-    # estimator must not mistake for the fault. r is then the current-sensor variance (A^2).
-    q_res: float = 1.0e-6
     # Bandwidth rule for q/r (the gain only depends on the ratio): the estimator must pass the
     # fault tones and NOT the stator fundamental, where the observer's own model error lives.
     # The current model is driven by the observer's flux/speed; an observer that "explains" a
@@ -73,7 +69,7 @@ class FTCParams:
         if not self.frequencies_hz and not self.include_dc:
             raise ValueError(f'{prefix}.frequencies_hz: empty and include_dc false: '
                              'nothing to estimate')
-        for key in ('q', 'r', 'q_res'):
+        for key in ('q', 'r'):
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'{prefix}.{key}: must be > 0, got {v!r}')
@@ -145,62 +141,6 @@ class HarmonicFaultEstimator:
         return float(post[0]), float(post[1]), float(nxt[0]), float(nxt[1])
 
 
-class DynamicsFaultEstimator:
-    """Fault f_s of the current dynamics (eq. 1) from the OPEN-LOOP current-model residual.
-
-    The residual r = y - i_model of the open-loop model (which already includes the
-    compensated estimate d) obeys, per channel and exactly for a held forcing,
-    r_{k+1} = Ad r_k + Bd (f_k - d_k): it is the fault seen through the stable current pole
-    a1 (~ -97 1/s). The estimator is a steady-state Kalman filter of the augmented system
-    [r, psi] (psi the exosystem of eq. 8-9, f = Theta psi) measured through r itself, so the
-    measurement noise is the current-sensor noise (~0.016 A), not that noise differenced and
-    divided by Ts (~140 A/s) as when z = d + (y - i_pred)/Ts drives HarmonicFaultEstimator.
-    The fault is taken at mid-period, f ~ Theta (I + Phi)/2 psi_k (ZOH of the compensation).
-    """
-
-    def __init__(self, params: FTCParams, Ts: float, Ad: float, Bd: float):
-        Phi, Theta = exosystem(params.frequencies_hz, params.include_dc, Ts)
-        n = Phi.shape[0]
-        self.Theta_mid = 0.5 * Theta @ (np.eye(n) + Phi)
-        A = np.zeros((n + 1, n + 1))
-        A[0, 0] = Ad
-        A[0, 1:] = Bd * self.Theta_mid
-        A[1:, 1:] = Phi
-        self.A = A
-        self.Bd = Bd
-        H = np.zeros(n + 1)
-        H[0] = 1.0
-        Q = np.diag([params.q_res] + [params.q] * n)
-        P = np.eye(n + 1)
-        for _ in range(200000):
-            S = P[0, 0] + params.r
-            K = P[:, 0] / S
-            Pu = P - np.outer(K, P[0, :])
-            Pn = A @ Pu @ A.T + Q
-            done = np.max(np.abs(Pn - P)) < 1e-13 * max(1.0, np.max(np.abs(P)))
-            P = Pn
-            if done:
-                break
-        self.L = P[:, 0] / (P[0, 0] + params.r)
-        self.s = np.zeros((2, n + 1))          # a-priori [r, psi] per channel
-
-    def reset(self) -> None:
-        self.s[:] = 0.0
-
-    def step(self, r_a: float, r_b: float):
-        """Update with the residual at t_k; returns (f_k alpha, beta, f over [t_k, t_k+1] alpha, beta)."""
-        z = np.array([r_a, r_b])
-        post = self.s + np.outer(z - self.s[:, 0], self.L)
-        f_now = post[:, 1:] @ self.Theta_mid
-        self._post = post
-        return float(f_now[0]), float(f_now[1]), float(f_now[0]), float(f_now[1])
-
-    def advance(self, d_a: float, d_b: float) -> None:
-        """Predict to t_k+1 with the compensation d actually used over [t_k, t_k+1]."""
-        self.s = self._post @ self.A.T
-        self.s[:, 0] -= self.Bd * np.array([d_a, d_b])
-
-
 class FaultTolerance:
     """Residual (eq. 39), latched detection, reconstruction (eq. 41-42) and reconfiguration (eq. 43).
 
@@ -240,10 +180,7 @@ class FaultTolerance:
         # exact ZOH discretisation of di/dt = a1 i + w (w held): i+ = Ad i + Bd w
         self.Ad = math.exp(coeffs.a1 * Ts)
         self.Bd = (self.Ad - 1.0) / coeffs.a1
-        if params.fault_class == 'sensor':
-            self.estimator = HarmonicFaultEstimator(params, Ts)
-        else:
-            self.estimator = DynamicsFaultEstimator(params, Ts, self.Ad, self.Bd)
+        self.estimator = HarmonicFaultEstimator(params, Ts)
         self.reset()
 
     def reset(self) -> None:
@@ -297,8 +234,11 @@ class FaultTolerance:
             self.f_next = (na, nb) if active else (0.0, 0.0)
             self._y_prev = (y_a - self.f_next[0], y_b - self.f_next[1])
         else:
-            # open-loop residual r = (f - d) through the current pole (DynamicsFaultEstimator)
-            fa, fb, na, nb = self.estimator.step(r_a, r_b)
+            # one-step prediction from the previous measured current (reconstruction only)
+            p_a = y_a - (Ad * self._y_prev[0] + Bd * w_a)
+            p_b = y_b - (Ad * self._y_prev[1] + Bd * w_b)
+            d_a, d_b = self.d_next                               # what the plant model used
+            fa, fb, na, nb = self.estimator.step(d_a + p_a / self.Ts, d_b + p_b / self.Ts)
             self.f_hat = (fa, fb)
             if active:
                 self.d_next = (na, nb)
@@ -306,7 +246,6 @@ class FaultTolerance:
             else:
                 self.d_next = (0.0, 0.0)
                 self.u_ad = (0.0, 0.0)
-            self.estimator.advance(*self.d_next)
             self._y_prev = (y_a, y_b)
         return self
 

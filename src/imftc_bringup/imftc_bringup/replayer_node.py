@@ -91,6 +91,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
             + [f'{s.topic_name} (no publisher)' for s in subs if s.get_publisher_count() == 0],
             a.wait_ready, a.wait)
         n = 0
+        t_start = time.monotonic()
         t0 = None
         last_stamp = None
         t_report = time.monotonic() + 2.0
@@ -125,7 +126,9 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         for p in pubs.values():
             p.wait_for_all_acked(ack)
         if not a.quiet:
-            print(f'replay: {n} messages on {len(topics)} topics from {a.bag}', flush=True)
+            dt = time.monotonic() - t_start
+            print(f'replay: {n} messages on {len(topics)} topics from {a.bag} in {dt:.3f} s',
+                  flush=True)
     except KeyboardInterrupt:
         code = 130
     except Exception as e:

@@ -8,7 +8,7 @@
 scenario:
   name: paper
   duration: 20.0
-  Ts: 2.0e-4          # 5 kHz control period (docs/results.md: Ts/2 changes metrics < 5 %)
+  Ts: 2.0e-4          # 5 kHz control period (Ts/2 check in docs/results.md)
   n_sub: 2            # RK4 sub-steps of the plant per period
   seed: 1
 motor: {Rs: 1.275, Rr: 5.1498, Ls: 0.4991, Lr: 0.4331, Lm: 0.4331, J: 0.0035, p: 2, f_v: 1.0e-4}

@@ -8,7 +8,7 @@
 scenario:
   name: paper_dynamics_fault
   duration: 20.0
-  Ts: 2.0e-4          # 5 kHz control period (docs/results.md: Ts/2 changes metrics < 5 %)
+  Ts: 2.0e-4          # 5 kHz control period (Ts/2 check in docs/results.md)
   n_sub: 2            # RK4 sub-steps of the plant per period
   seed: 1
 motor: {Rs: 1.275, Rr: 5.1498, Ls: 0.4991, Lr: 0.4331, Lm: 0.4331, J: 0.0035, p: 2, f_v: 1.0e-4}
@@ -41,8 +41,12 @@ ftc:
   n_confirm: 5
   frequencies_hz: [15.0, 35.0]
   include_dc: true
-  # q/r = 1e-7: the dynamics-fault measurement (y - one-step prediction)/Ts carries the current
-  # noise amplified by 1/Ts (~140 A/s rms) and the observer's back-EMF error (~24 A/s per rad/s);
-  # measured: q = 1e-3 diverges (LO and EKF), 1e-6 stable but LO speed error ~50 %, 1e-7 ~3 %.
-  q: 1.0e-7
+  # phasor: the fault as the paper writes it (eq. 7, F_1 = A sin, F_2 = A cos): one rotating
+  # phasor per tone shared by both channels, so the estimator has no mode at the tones'
+  # opposite-sequence images (+15/+35 Hz, 10.5/9.5 Hz from the +25.5 Hz stator frequency at
+  # 80 rad/s), where the observers' speed adaptation closed a slowly growing loop.
+  phasor: true
+  # q/r = 3e-7 (docs/ftc.md): per-channel estimator: 1e-3 diverges, 1e-6 LO speed error ~50 %,
+  # 1e-7 ~3 %; phasor estimator: 1e-7 LO 1.6 % / EKF 2.3 %, 3e-7 0.9 % / 1.1 %, 1e-6 LO diverges.
+  q: 3.0e-7
   r: 1.0

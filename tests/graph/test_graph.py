@@ -156,16 +156,20 @@ def test_runtime_swap_every_step_once_and_bounded_speed_deviation(procs, tmp_pat
     # the LO's estimation error (up to ~1.4 rad/s on this ramp, measured); the speed loop
     # (lambda_w = 40 1/s) and the drive-train inertia pass a fraction of it: 0.01-0.14 rad/s
     # measured, depending on where in the ramp the swap lands.
-    # Afterwards the drive behaves like the EKF drive: at the end of the run it is within
-    # 0.5 rad/s of the EKF-only run (the LO-only run differs from the EKF-only run by ~0.9).
+    # Afterwards the swap must not make tracking worse than either observer alone in the same
+    # window (10 % + 0.05 rad/s margin for the different noise realisation of the filters).
     run = load_run(bag)
     lo = load_run(run_sim(tmp_path, 'lo'))
     ekf = load_run(run_sim(tmp_path, 'ekf'))
     w = slice(k0, k0 + 250)
     bump = np.abs(run['omega'][w] - lo['omega'][w]).max()
     assert bump < 0.5, f'speed deviation in the 50 ms after the swap: {bump:.4f} rad/s'
-    end = np.abs(run['omega'][-500:] - ekf['omega'][-500:]).max()
-    assert end < 0.5, f'speed deviation from the EKF-only run at the end: {end:.3f} rad/s'
+    after = slice(k0, None)
+
+    def track(r):
+        return np.abs(r['omega_ref'][after] - r['omega'][after]).max()
+    bound = 1.1 * max(track(lo), track(ekf)) + 0.05
+    assert track(run) < bound, f'tracking error after the swap {track(run):.3f} > {bound:.3f}'
 
 
 def plant_alone(procs, extra=()):

@@ -40,13 +40,18 @@ ftc:
   threshold: 0.3
   n_confirm: 5
   frequencies_hz: [15.0, 35.0]
-  include_dc: true
+  # The paper's fault (eq. 7) is pure harmonics: no offset state. Measured: with it, the LO
+  # diverges at q = 1e-6 (a DC disturbance sits at -25.5 Hz from the stator frequency in the
+  # rotor-flux frame, inside the LO's speed-adaptation band); without it the LO is stable up
+  # to q = 1e-5 at least.
+  include_dc: false
   # phasor: the fault as the paper writes it (eq. 7, F_1 = A sin, F_2 = A cos): one rotating
   # phasor per tone shared by both channels, so the estimator has no mode at the tones'
   # opposite-sequence images (+15/+35 Hz, 10.5/9.5 Hz from the +25.5 Hz stator frequency at
   # 80 rad/s), where the observers' speed adaptation closed a slowly growing loop.
   phasor: true
-  # q/r = 3e-7 (docs/ftc.md): per-channel estimator: 1e-3 diverges, 1e-6 LO speed error ~50 %,
-  # 1e-7 ~3 %; phasor estimator: 1e-7 LO 1.6 % / EKF 2.3 %, 3e-7 0.9 % / 1.1 %, 1e-6 LO diverges.
-  q: 3.0e-7
+  # q/r (docs/ftc.md). Per-channel estimator with offset: 1e-3 diverges, 1e-6 LO speed error
+  # ~50 %, 1e-7 ~3 %. Phasor estimator without offset, plateau speed-est. RMSE LO / EKF:
+  # 3e-7 2.03 / -, 1e-6 1.60 / 1.60 %, 3e-6 1.40 / 1.23 %, 1e-5 2.11 / 0.93 %.
+  q: 3.0e-6
   r: 1.0

@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from imftc_control.ftc import (FaultTolerance, FTCParams, exosystem, steady_state_gain)
+from imftc_control.ftc import (FaultTolerance, FTCParams, PhasorFaultEstimator, exosystem,
+                               steady_state_gain)
 from imftc_plant.motor import InductionMotor, MotorParams
 
 MOTOR = MotorParams()
@@ -117,3 +118,67 @@ def test_estimator_passes_tones_not_the_fundamental(q, max_gain):
     M3 = Phi - np.outer(Phi @ L3, Th)
     z = np.exp(1j * 2 * math.pi * 25.5 * TS)
     assert abs(Th @ np.linalg.solve(z * np.eye(len(L3)) - M3, Phi @ L3)) > 0.5
+
+
+def _phasor_gain(est, f, v):
+    """|T(e^{j w Ts}) v| / |v| of the phasor estimator z -> f_next, T = H (zI - M)^-1 Phi L."""
+    Phi, H, L = est.Phi, est.H, est.L
+    M = Phi @ (np.eye(Phi.shape[0]) - L @ H)
+    z = np.exp(1j * 2 * math.pi * f * TS)
+    w = H @ np.linalg.solve(z * np.eye(Phi.shape[0]) - M, Phi @ L @ v)
+    return float(np.linalg.norm(w) / np.linalg.norm(v))
+
+
+def test_phasor_estimator_passes_only_the_paper_sequence():
+    """paper_dynamics_fault.yaml's estimator (phasor, no offset, q = 3e-6): the paper's fault
+    (eq. 7: F_1 = A sin(w t), F_2 = A cos(w t), a NEGATIVE-sequence phasor) passes with unit
+    gain, while the opposite-sequence images of the tones (+15, +35 Hz: 10.5 / 9.5 Hz from the
+    +25.5 Hz stator frequency, inside the observers' speed-adaptation band) and the stator
+    frequency itself (the observer's back-EMF error) are attenuated. The per-channel estimator
+    of the same bandwidth passes the images with unit gain (the loop that grew slowly)."""
+    params = FTCParams(fault_class='dynamics', frequencies_hz=(15.0, 35.0), include_dc=False,
+                       phasor=True, q=3e-6)
+    est = PhasorFaultEstimator(params, TS)
+    neg = np.array([-1j, 1.0])       # (sin, cos)(w t) = Re(e^{j w t} (-j, 1))
+    pos = np.array([1.0, -1j])       # (cos, sin)(w t): positive sequence
+    for f in (15.0, 35.0):
+        assert abs(_phasor_gain(est, f, neg) - 1.0) < 1e-3
+        assert _phasor_gain(est, f, pos) < 0.15
+    f_s = 2 * 80.0 / (2 * math.pi)   # stator frequency at 80 rad/s, positive sequence
+    assert _phasor_gain(est, f_s, pos) < 0.1
+    # per-channel estimator, same q: unit gain at the image (both sequences)
+    Phi, Th = exosystem((15.0, 35.0), False, TS)
+    L = steady_state_gain(Phi, Th, 3e-6, 1.0)
+    M = Phi - np.outer(Phi @ L, Th)
+    z = np.exp(1j * 2 * math.pi * 15.0 * TS)
+    assert abs(abs(Th @ np.linalg.solve(z * np.eye(len(L)) - M, Phi @ L)) - 1.0) < 1e-3
+
+
+def test_phasor_estimator_reconstructs_eq7_fault():
+    """Time domain: z = the paper's two-tone fault (eq. 7, 300 / 200 A/s) plus white noise of
+    the dynamics-fault measurement's size (~140 A/s rms): after 1 s the predicted fault f_next
+    matches the next sample's fault within 10 % rms."""
+    params = FTCParams(fault_class='dynamics', frequencies_hz=(15.0, 35.0), include_dc=False,
+                       phasor=True, q=3e-6)
+    est = PhasorFaultEstimator(params, TS)
+    rng = np.random.default_rng(3)
+    tones = ((15.0, 300.0, 0.0), (35.0, 200.0, 0.5))
+
+    def fault(t):
+        return (sum(A * math.sin(2 * math.pi * f * t + ph) for f, A, ph in tones),
+                sum(A * math.cos(2 * math.pi * f * t + ph) for f, A, ph in tones))
+
+    err, ref = [], []
+    for k in range(int(1.5 / TS)):
+        fa, fb = fault(k * TS)
+        _, _, na, nb = est.step(fa + 140 * rng.standard_normal(), fb + 140 * rng.standard_normal())
+        if k * TS >= 1.0:
+            ta, tb = fault((k + 1) * TS)
+            err.append((na - ta) ** 2 + (nb - tb) ** 2)
+            ref.append(ta ** 2 + tb ** 2)
+    assert math.sqrt(np.mean(err) / np.mean(ref)) < 0.1
+
+
+def test_phasor_flag_validated():
+    with pytest.raises(ValueError):
+        FTCParams(phasor=1).validate()

@@ -11,7 +11,9 @@ What the paper gives and what we do (docs/ftc.md has the full argument):
   fault. The paper itself states that the fault is harmonic with KNOWN frequencies (eq. 6-11,
   exosystem eq. 8-9), so we reconstruct it with an observer of that exosystem: per current
   channel, psi_{k+1} = Phi psi_k with Phi = blockdiag(1, R(w_1 Ts), ..., R(w_n Ts)) (an optional
-  DC state catches offsets), f = Theta psi (eq. 10-11), and a steady-state Kalman gain. It is
+  DC state catches offsets), f = Theta psi (eq. 10-11), and a steady-state Kalman gain
+  (``phasor: true``: ONE exosystem shared by both channels, f_a = A sin, f_b = A cos as eq. 7
+  writes it, i.e. a single negative-sequence phasor per tone, see PhasorFaultEstimator). It is
   driven by a *fault measurement* z_k:
     - sensor faults (eq. 6):      z_k = y_k - i_pred_k (the fault shows directly in the current),
     - dynamics faults (eq. 1):    z_k = d_{k-1} + (y_k - i_pred_k)/Ts, where d_{k-1} is the
@@ -43,6 +45,13 @@ class FTCParams:
     n_confirm: int = 5                  # consecutive samples above threshold before latching
     frequencies_hz: tuple = (20.0,)     # known fault frequencies (eq. 9)
     include_dc: bool = True             # estimate an offset too
+    # phasor: one exosystem shared by the two channels, as the paper writes the fault (eq. 7:
+    # F_1 = sum A sin(w t + phi), F_2 = sum A cos(w t + phi)): each tone is ONE rotating phasor
+    # (negative sequence, f_a + j f_b = A j e^{-j(w t + phi)}), with f_a, f_b its two states and
+    # both channels measuring it. False: two independent per-channel exosystems, which also
+    # carry the opposite-sequence image of each tone (+15, +35 Hz), where nothing of the fault
+    # lives but where the observer's speed adaptation closes a loop (docs/ftc.md).
+    phasor: bool = False
     q: float = 1.0e-3                   # exosystem process noise (per state, per step)
     r: float = 1.0                      # fault-measurement noise (relative)
     # Bandwidth rule for q/r (the gain only depends on the ratio): the estimator must pass the
@@ -69,6 +78,8 @@ class FTCParams:
         if not self.frequencies_hz and not self.include_dc:
             raise ValueError(f'{prefix}.frequencies_hz: empty and include_dc false: '
                              'nothing to estimate')
+        if not isinstance(self.phasor, bool):
+            raise ValueError(f'{prefix}.phasor: must be true or false, got {self.phasor!r}')
         for key in ('q', 'r'):
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
@@ -141,6 +152,51 @@ class HarmonicFaultEstimator:
         return float(post[0]), float(post[1]), float(nxt[0]), float(nxt[1])
 
 
+class PhasorFaultEstimator:
+    """The paper's exosystem (eq. 7-11) shared by both channels: per tone psi = A (sin, cos)(w t
+    + phi) with f_a = psi_1, f_b = psi_2 (a single negative-sequence phasor, 2 states instead of
+    4), an offset per channel if include_dc; 2-dim measurement (z_a, z_b), steady-state Kalman
+    gain. Same step() contract as HarmonicFaultEstimator."""
+
+    def __init__(self, params: FTCParams, Ts: float, iters: int = 200000, tol: float = 1e-13):
+        blocks = [np.eye(2)] if params.include_dc else []
+        for f in params.frequencies_hz:
+            a = 2.0 * math.pi * f * Ts
+            c, s = math.cos(a), math.sin(a)
+            blocks.append(np.array([[c, s], [-s, c]]))
+        n = 2 * len(blocks)
+        Phi = np.zeros((n, n))
+        H = np.zeros((2, n))
+        for i, b in enumerate(blocks):
+            Phi[2 * i:2 * i + 2, 2 * i:2 * i + 2] = b
+            H[:, 2 * i:2 * i + 2] = np.eye(2)
+        P = np.eye(n)
+        Q = params.q * np.eye(n)
+        R = params.r * np.eye(2)
+        for _ in range(iters):
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            Pn = Phi @ (P - K @ H @ P) @ Phi.T + Q
+            if np.max(np.abs(Pn - P)) < tol * max(1.0, np.max(np.abs(P))):
+                P = Pn
+                break
+            P = Pn
+        self.L = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+        self.Phi, self.H = Phi, H
+        self.psi = np.zeros(n)           # a-priori state for the current sample
+
+    def reset(self) -> None:
+        self.psi[:] = 0.0
+
+    def step(self, z_alpha: float, z_beta: float):
+        """Update with the fault measurement at t_k; returns (f_k|k alpha, beta, f_k+1|k alpha, beta)."""
+        z = np.array([z_alpha, z_beta])
+        post_state = self.psi + self.L @ (z - self.H @ self.psi)
+        post = self.H @ post_state
+        self.psi = self.Phi @ post_state
+        nxt = self.H @ self.psi
+        return float(post[0]), float(post[1]), float(nxt[0]), float(nxt[1])
+
+
 class FaultTolerance:
     """Residual (eq. 39), latched detection, reconstruction (eq. 41-42) and reconfiguration (eq. 43).
 
@@ -180,7 +236,8 @@ class FaultTolerance:
         # exact ZOH discretisation of di/dt = a1 i + w (w held): i+ = Ad i + Bd w
         self.Ad = math.exp(coeffs.a1 * Ts)
         self.Bd = (self.Ad - 1.0) / coeffs.a1
-        self.estimator = HarmonicFaultEstimator(params, Ts)
+        self.estimator = (PhasorFaultEstimator(params, Ts) if params.phasor
+                          else HarmonicFaultEstimator(params, Ts))
         self.reset()
 
     def reset(self) -> None:

@@ -32,6 +32,9 @@ faults:
         - {frequency_hz: 15.0, amplitude: 0.6, phase: 0.0}
         - {frequency_hz: 35.0, amplitude: 0.4, phase: 0.5}
 observers:
+  # Proportional path of the LO speed law low-passed at tau_p = 1 ms (docstring of LOParams):
+  # its noise then follows the noise density, not the sampling, so halving Ts keeps it.
+  lo: {tau_p: 1.0e-3}
   ekf:
     # Speed random walk sized to the scenario's mechanics (ramps of 40 rad/s^2 on the vehicle
     # load): q_omega = 2e-3 (0.045 rad/s per step = 5x the ramp acceleration) instead of the

@@ -31,6 +31,10 @@ faults:
       components:
         - {frequency_hz: 15.0, amplitude: 300.0, phase: 0.0}
         - {frequency_hz: 35.0, amplitude: 200.0, phase: 0.5}
+observers:
+  # Proportional path of the LO speed law low-passed at tau_p = 1 ms (docstring of LOParams):
+  # its noise then follows the noise density, not the sampling, so halving Ts keeps it.
+  lo: {tau_p: 1.0e-3}
 controller:
   mode: iolc
   iolc: {lambda_phi: 150.0, lambda_w: 40.0, Vdc: 540.0, integral: true, zoh_compensation: true}

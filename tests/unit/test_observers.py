@@ -492,3 +492,49 @@ def test_step_time():
     print(f"us/step: LO {res['lo']:.2f}, EKF {res['ekf']:.2f}")
     assert res['lo'] < 16.0
     assert res['ekf'] < 50.0
+
+
+def _lo_speed_noise(Ts, sigma, tau_p, seed=3):
+    """Std of the LO speed estimate at steady state, 200 V / 35 Hz supply, noisy currents."""
+    import numpy as np
+    from imftc_observers.luenberger import LOParams, LuenbergerObserver
+    from imftc_plant.motor import InductionMotor, MotorParams
+    m = MotorParams()
+    plant = InductionMotor(m, n_sub=2)
+    w = 2 * math.pi * 35.0
+    n_settle, n_meas = int(1.5 / Ts), int(0.5 / Ts)
+    u = (0.0, 0.0)
+    for k in range(n_settle):
+        u = (200.0 * math.cos(w * k * Ts), 200.0 * math.sin(w * k * Ts))
+        plant.step(u[0], u[1], 0.0, Ts)
+    obs = LuenbergerObserver(m, Ts, LOParams(tau_p=tau_p))
+    obs.reset(plant.x[:5])
+    rng = np.random.default_rng(seed)
+    err = []
+    for k in range(n_settle, n_settle + n_meas):
+        obs.step(plant.x[0] + sigma * rng.standard_normal(),
+                 plant.x[1] + sigma * rng.standard_normal(), u[0], u[1])
+        err.append(obs.x_hat[4] - plant.x[4])
+        u = (200.0 * math.cos(w * k * Ts), 200.0 * math.sin(w * k * Ts))
+        plant.step(u[0], u[1], 0.0, Ts)
+    return float(np.std(err))
+
+
+def test_lo_proportional_filter_makes_speed_noise_follow_the_noise_density():
+    # Same noise density (sigma^2 Ts) at Ts and Ts/2. The noise-driven part of the speed error,
+    # sqrt(var(noisy) - var(noiseless)) (errors add for small noise), grows by ~sqrt(2) without
+    # the filter because the proportional path passes the per-sample noise (measured 1.30;
+    # > 1.2 asserted); with tau_p = 1 ms >> Ts it sees the fixed noise bandwidth 1/(2 tau_p):
+    # within 10 % (measured 0.99; a 0.5 s std estimate has a few % statistical error).
+    s = 0.05
+
+    def noise_part(tau):
+        out = []
+        for Ts, sigma in ((2e-4, s), (1e-4, s * math.sqrt(2))):
+            noisy, clean = _lo_speed_noise(Ts, sigma, tau), _lo_speed_noise(Ts, 0.0, tau)
+            out.append(math.sqrt(noisy ** 2 - clean ** 2))
+        return out
+    raw, filt = noise_part(0.0), noise_part(1e-3)
+    assert raw[1] / raw[0] > 1.2
+    assert abs(filt[1] / filt[0] - 1.0) < 0.10
+    assert filt[0] < raw[0]

@@ -110,12 +110,19 @@ class LOParams:
        Kp: the proportional path passes the current noise straight to omega_hat; Kp = 20,
        Ki = 1e4 gives 1.0 rad/s noise but a 2.0 rad/s load-step error).
     omega_max: clamp of omega_hat and of the integral state (rad/s, mechanical).
+    tau_p: time constant (s) of a first-order low-pass on eps in the PROPORTIONAL path only
+       (0 = none). Without it, Kp passes each sample's current noise straight to omega_hat, so
+       the speed-estimate noise depends on the sampling (per-sample noise std), not on the
+       continuous-time design: halving Ts at the same noise density raises it by ~sqrt(2).
+       With tau_p >> Ts the proportional path sees noise of bandwidth 1/(2 tau_p) whatever Ts
+       (not in the paper; an anti-aliasing choice). The integral path already averages.
     """
 
     k: float = 2.0
     Kp: float = 30.0
     Ki: float = 15000.0
     omega_max: float = 2000.0
+    tau_p: float = 0.0
 
     def validate(self, prefix: str = 'observer.lo') -> None:
         """Raise ValueError('observer.lo.<key>: reason')."""
@@ -133,6 +140,8 @@ class LOParams:
             raise ValueError(f'{prefix}.Ki: must be >= 0, got {self.Ki!r}')
         if num('omega_max') <= 0:
             raise ValueError(f'{prefix}.omega_max: must be > 0, got {self.omega_max!r}')
+        if num('tau_p') < 0:
+            raise ValueError(f'{prefix}.tau_p: must be >= 0 (0: no filter), got {self.tau_p!r}')
 
 
 def lo_gains(c, k: float, omega: float):
@@ -180,6 +189,8 @@ class LuenbergerObserver(Observer):
         self._inv_a3 = 1.0 / c.a3
         self._Kp = float(p.Kp)
         self._KiTs = float(p.Ki) * self.Ts
+        # exact discretisation of the first-order low-pass (1 when tau_p = 0: no filter)
+        self._lp = 1.0 - math.exp(-self.Ts / p.tau_p) if p.tau_p > 0 else 1.0
         self._wmax = float(p.omega_max)
         self.reset([0.0] * 5 if x0 is None else x0)
 
@@ -197,6 +208,7 @@ class LuenbergerObserver(Observer):
         self.i_pred = (x[0], x[1])
         self.innovation = (0.0, 0.0)
         self.eps = 0.0
+        self._eps_f = 0.0
         self.k = 0
 
     @property
@@ -255,7 +267,10 @@ class LuenbergerObserver(Observer):
             I = wmax
         elif I < -wmax:
             I = -wmax
-        w = self._Kp * eps + I
+        e_p = eps
+        if self._lp != 1.0:
+            e_p = self._eps_f = self._eps_f + self._lp * (eps - self._eps_f)
+        w = self._Kp * e_p + I
         if w > wmax:
             w = wmax
         elif w < -wmax:

@@ -15,7 +15,7 @@ import pytest
 
 from imftc_plant.motor import InductionMotor, MotorParams
 from imftc_observers.base import Observer, make_observer
-from imftc_observers.ekf import EKFParams, ExtendedKalmanFilter, ekf_model
+from imftc_observers.ekf import ExtendedKalmanFilter, ekf_model
 from imftc_observers.luenberger import LOParams, LuenbergerObserver, lo_gains
 
 MOTOR = MotorParams()

@@ -6,7 +6,7 @@ import pytest
 
 from imftc_ev.driver import DEFAULT_POINTS, Driver, ReferenceParams
 from imftc_ev.vehicle import (Vehicle, VehicleParams, coupling_gain, magic_formula,
-                              magic_formula_slope, road_load, shaft_inertia, slip_ratio)
+                              magic_formula_slope, shaft_inertia, slip_ratio)
 
 J_MOTOR = 0.0035  # motor inertia (imftc_plant MotorParams default, paper Table 2)
 

@@ -13,13 +13,13 @@ import sys
 import time
 
 from imftc_common import contract as C
-from imftc_common.node_main import ConfigError, param
+from imftc_common.node_main import (READY_TOPIC, ConfigError, ReadyBarrier, close_node,
+                                    make_executor, param)
 
 
 def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from imftc_common.node_main import READY_TOPIC, ReadyBarrier, make_executor
     from imftc_common.bag import BagError, BagWriter
     from imftc_common.scenario import ScenarioError, load
     from imftc_common.steps import StepWriter
@@ -102,9 +102,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
                       'incomplete step(s) after them', file=sys.stderr)
         if writer is not None:
             writer.close()
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        close_node(node)
     return code
 
 

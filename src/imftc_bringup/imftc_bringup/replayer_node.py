@@ -62,6 +62,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         print(f'replay: not a contract topic: {", ".join(unknown)}', file=sys.stderr)
         return 2
     import rclpy
+    from imftc_common.node_main import close_node
     from rclpy.duration import Duration
     rclpy.init(args=['replay'] + ros_args)
     node = rclpy.create_node('replayer')
@@ -135,9 +136,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         print(f'replay: {e}', file=sys.stderr)
         code = 1
     finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        close_node(node)
     return code
 
 

@@ -31,6 +31,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
               file=sys.stderr)
         return 2
     import rclpy
+    from imftc_common.node_main import close_node
     from lifecycle_msgs.msg import State, Transition
     from lifecycle_msgs.srv import ChangeState, GetState
     rclpy.init(args=['swap_observer'] + ros_args)
@@ -96,9 +97,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         print(f'swap_observer: {e}', file=sys.stderr)
         code = 1
     finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        close_node(node)
     return code
 
 

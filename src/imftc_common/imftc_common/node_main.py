@@ -80,6 +80,18 @@ class ReadyBarrier:
             executor.spin_once(timeout_sec=0.05)
 
 
+def close_node(node) -> None:
+    """Destroy `node` and shut rclpy down: the `finally` of every entry point (idempotent)."""
+    import rclpy
+    if node is not None:
+        try:
+            node.destroy_node()
+        except Exception:   # already destroyed by a signal-driven shutdown
+            pass
+    if rclpy.ok():
+        rclpy.try_shutdown()
+
+
 def make_executor():
     """The executor of every node: rclpy's C++ EventsExecutor (IMFTC_EXECUTOR=single: the
     classic SingleThreadedExecutor). Measured on this 2-core machine: see docs/performance.md."""
@@ -160,13 +172,7 @@ def run(node_name: str, setup, argv=None, node_class=None) -> int:
         print(f'{node_name}: {type(e).__name__}: {e}', file=sys.stderr)
         code = 1
     finally:
-        if node is not None:
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        close_node(node)
     return code
 
 

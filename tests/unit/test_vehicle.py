@@ -4,6 +4,8 @@ import math
 
 import pytest
 
+from imftc_common.scenario import build
+
 from imftc_ev.driver import DEFAULT_POINTS, Driver, ReferenceParams
 from imftc_ev.vehicle import (Vehicle, VehicleParams, coupling_gain, magic_formula,
                               magic_formula_slope, shaft_inertia, slip_ratio)
@@ -51,9 +53,10 @@ def test_default_params_validate_and_bad_values_name_the_key():
     for key, val in bad.items():
         with pytest.raises(ValueError, match=rf'^vehicle\.{key}:'):
             dataclasses.replace(VehicleParams(), **{key: val}).validate()
+    # built from config through the one schema mechanism (imftc_common.scenario.build)
     with pytest.raises(ValueError, match=r'^vehicle\.foo: unknown'):
-        VehicleParams.from_dict({'foo': 1.0})
-    assert VehicleParams.from_dict({'M_v': 80.0}).M_v == 80.0
+        build(VehicleParams, {'foo': 1.0}, 'vehicle')
+    assert build(VehicleParams, {'M_v': 80.0}, 'vehicle').M_v == 80.0
     for kw in ({'points': ((0.0, 0.0), (0.0, 1.0))}, {'points': ()},
                {'points': ((0.0, float('inf')),)}, {'points': 'abc'}):
         with pytest.raises(ValueError, match=r'^driver\.points:'):
@@ -62,9 +65,9 @@ def test_default_params_validate_and_bad_values_name_the_key():
         with pytest.raises(ValueError, match=rf'^driver\.{key}:'):
             dataclasses.replace(ReferenceParams(), **{key: val}).validate()
     with pytest.raises(ValueError, match=r'^driver\.bar: unknown'):
-        ReferenceParams.from_dict({'bar': 1})
+        build(ReferenceParams, {'bar': 1}, 'driver')
     # YAML gives lists of lists: normalised to a tuple of float pairs
-    rp = ReferenceParams.from_dict({'points': [[0, 0], [1, 50]]})
+    rp = build(ReferenceParams, {'points': [[0, 0], [1, 50]]}, 'driver')
     assert rp.points == ((0.0, 0.0), (1.0, 50.0))
 
 

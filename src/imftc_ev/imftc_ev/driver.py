@@ -37,7 +37,6 @@ paper's squared output h1 = phi_ra^2 + phi_rb^2 (eq. 19), its reference is phi^2
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -96,16 +95,6 @@ class ReferenceParams:
                 rel = '> 0' if key == 'phi_ref' else '>= 0'
                 raise ValueError(f'{prefix}.{key}: must be a finite number {rel}, got {v!r}')
 
-    @classmethod
-    def from_dict(cls, d: dict, prefix: str = 'driver') -> 'ReferenceParams':
-        """Build from a config mapping (unknown keys rejected), then validate. Not in the paper."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        for key in d:
-            if key not in names:
-                raise ValueError(f'{prefix}.{key}: unknown parameter')
-        p = cls(**d)
-        p.validate(prefix)
-        return p
 
 
 class Driver:

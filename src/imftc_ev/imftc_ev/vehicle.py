@@ -95,7 +95,6 @@ semi-implicit by applying ``T_L + dTL_domega (omega - omega_k)`` inside its sub-
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -168,16 +167,6 @@ class VehicleParams:
                              f'{self.n_driven} * {self.load_share} = '
                              f'{self.n_driven * self.load_share:.6g}')
 
-    @classmethod
-    def from_dict(cls, d: dict, prefix: str = 'vehicle') -> 'VehicleParams':
-        """Build from a config mapping (unknown keys rejected), then validate. Not in the paper."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        for key in d:
-            if key not in names:
-                raise ValueError(f'{prefix}.{key}: unknown parameter')
-        p = cls(**d)
-        p.validate(prefix)
-        return p
 
     @property
     def grade_rad(self) -> float:

@@ -167,7 +167,6 @@ class VehicleParams:
                              f'{self.n_driven} * {self.load_share} = '
                              f'{self.n_driven * self.load_share:.6g}')
 
-
     @property
     def grade_rad(self) -> float:
         """Road inclination alpha = atan(grade_percent/100) (rad); enters eq. 17 (F_pr, F_ro)."""

@@ -119,14 +119,6 @@ def qos_profile():
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def latched_qos_profile():
-    """QoS of the observer-selection topic: late joiners get the last selection."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
 def msg_class(type_name: str):
     """The rclpy message class of 'pkg/msg/Type' (for typed publishers of raw bytes)."""
     import importlib

@@ -25,7 +25,7 @@ from imftc_common import contract as C
 
 # Who subscribes to what in a full run (recorder and both observers included: the standby
 # observer follows the inputs so that it can take over). The start-up barrier waits until each
-# publisher has matched this many subscribers OTHER than its own node; a node started outside
+# publisher has matched this many subscribers; a node started outside
 # the full graph (replay, tests) overrides the numbers with the min_subscribers parameter.
 SUBSCRIBERS = {
     C.CLOCK.name: ('recorder',),
@@ -90,7 +90,6 @@ class Lockstep:
             self.pubs[t.name] = node.create_publisher(C.msg_class(t.type_name), t.name, qos)
             dec = C.codec(t)
             self.encoders[t.name] = dec.encoder(frame_id) if hasattr(dec, 'encoder') else dec
-        self.own_subscriptions = {}   # topic -> subscriptions of this node on its own output
         self.standby_window = None    # steps of inputs a disabled (standby) node keeps
         self.last_standby = [-1] * len(self.inputs)
         exp = expected_subscribers or {}
@@ -98,13 +97,9 @@ class Lockstep:
 
     # -- barrier -------------------------------------------------------------------------------
     def unmatched(self):
-        """Outputs that have not yet matched their expected subscribers (own node excluded)."""
-        out = []
-        for n, p in self.pubs.items():
-            have = p.get_subscription_count() - self.own_subscriptions.get(n, 0)
-            if have < self.expected[n]:
-                out.append(f'{n} ({have}/{self.expected[n]} subscribers)')
-        return out
+        """Outputs that have not yet matched their expected subscribers."""
+        return [f'{n} ({p.get_subscription_count()}/{self.expected[n]} subscribers)'
+                for n, p in self.pubs.items() if p.get_subscription_count() < self.expected[n]]
 
     def unmatched_inputs(self):
         """Inputs whose subscription has not yet matched a publisher (reader side)."""

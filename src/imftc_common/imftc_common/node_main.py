@@ -33,10 +33,6 @@ def param(node, name: str, default):
 READY_TOPIC = '/imftc/ready'
 
 
-def node_name_of(node) -> str:
-    return node.get_name()
-
-
 class ReadyBarrier:
     """Start-up barrier of the run, symmetric in DDS terms.
 
@@ -140,7 +136,7 @@ def run(node_name: str, setup, argv=None, node_class=None) -> int:
         ex = make_executor()
         ex.add_node(node)
         wait_ready = [n for n in param(node, 'wait_ready', ['']) if n]
-        barrier = ReadyBarrier(node, node_name_of(node))
+        barrier = ReadyBarrier(node, node.get_name())
         barrier.wait(ex, lambda: ls.unmatched_inputs() + (ls.unmatched() if ls.enabled else []),
                      wait_ready if is_source else (), startup_timeout)
         ls.last_progress = time.monotonic()

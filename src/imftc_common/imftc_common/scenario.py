@@ -255,7 +255,7 @@ def parse(data, path: str = '<scenario>') -> Scenario:
         change = build(ParameterChange, data.get('parameter_change'), 'parameter_change')
         load = build(LoadParams, data.get('load'), 'load')
         vehicle = build(VehicleParams, data.get('vehicle'), 'vehicle')
-        reference = _build_reference(ReferenceParams, data.get('reference'))
+        reference = build(ReferenceParams, data.get('reference'), 'reference')
         faults = data.get('faults') or {}
         if not isinstance(faults, dict):
             raise ValueError('faults: expected a mapping with keys sensor, dynamics')
@@ -292,10 +292,6 @@ def parse(data, path: str = '<scenario>') -> Scenario:
                     open_loop=open_loop, lo=lo, ekf=ekf, ftc=ftc, raw=data)
 
 
-def _build_reference(cls, data):
-    return build(cls, data, 'reference')
-
-
 def load(path) -> Scenario:
     """Read and validate a scenario file. Missing file / bad YAML -> ScenarioError (one line)."""
     import yaml
@@ -310,8 +306,3 @@ def load(path) -> Scenario:
         raise ScenarioError(f'{p.name}: not valid YAML{where}: '
                             f'{getattr(e, "problem", e)}') from None
     return parse(data, str(p))
-
-
-def with_overrides(scn: Scenario, **changes) -> Scenario:
-    """A copy of a scenario with top-level fields replaced (e.g. a different ftc or run)."""
-    return dataclasses.replace(scn, **changes)

@@ -34,25 +34,16 @@ def build_stages(scn, observer: str, ftc_enabled: bool):
 
 
 class Encoders:
-    """One encoder per topic; the estimate's encoder depends on the observer's name."""
+    """One encoder per topic, in the contract's canonical order (the estimate's encoder carries
+    the observer's name as frame_id)."""
 
-    def __init__(self):
-        self.by_topic = {t.name: C.codec(t) for t in C.ALL_TOPICS}
-        self.est = self.by_topic[C.ESTIMATE.name]
+    def __init__(self, observer: str):
+        self.encs = [(t.name, C.codec(t).encoder(observer) if t is C.ESTIMATE else C.codec(t))
+                     for t in C.ALL_TOPICS]
 
-    def encode_step(self, stamp, state, ev, load_, ref, meas, truth, obs_name, est,
-                    volt, ftc):
-        b = self.by_topic
-        # canonical order == contract.ALL_TOPICS
-        return (b['/clock'].encode(stamp), b['/motor/state'].encode(stamp, state),
-                b['/motor/current_measured'].encode(stamp, meas),
-                b['/fault/truth'].encode(stamp, truth),
-                self.est.encoder(obs_name).encode(stamp, est),
-                b['/control/voltage'].encode(stamp, volt),
-                b['/control/ftc'].encode(stamp, ftc),
-                b['/reference'].encode(stamp, ref),
-                b['/ev/load_torque'].encode(stamp, load_),
-                b['/ev/state'].encode(stamp, ev))
+    def encode_step(self, stamp: int, values: dict):
+        """Payloads of one step, canonical order; `values` maps topic name -> field values."""
+        return tuple(enc.encode(stamp, values[name]) for name, enc in self.encs)
 
 
 def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, progress=None,
@@ -64,7 +55,7 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
     plant, evs, inj, obs, ctl = build_stages(scn, observer, ftc_enabled)
     N = scn.run.n_steps if n_steps is None else n_steps
     Ts_ns = scn.run.Ts_ns
-    enc = Encoders() if sink is not None else None
+    enc = Encoders(obs.name) if sink is not None else None
     volt = (0.0, 0.0, 0.0)
     ftc = (0.0,) * len(C.FTC.fields)
     t_wall = time.perf_counter()
@@ -76,9 +67,11 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
         est = obs.step(meas, volt, ftc)
         volt, ftc = ctl.step(est, meas, ref)
         if enc is not None:
-            stamp = k * Ts_ns
-            sink(k, enc.encode_step(stamp, state, ev, load_, ref, meas, truth, obs.name,
-                                    est, volt, ftc))
+            sink(k, enc.encode_step(k * Ts_ns, {
+                C.CLOCK.name: (), C.MOTOR_STATE.name: state, C.CURRENT_MEASURED.name: meas,
+                C.FAULT_TRUTH.name: truth, C.ESTIMATE.name: est, C.VOLTAGE.name: volt,
+                C.FTC.name: ftc, C.REFERENCE.name: ref, C.LOAD_TORQUE.name: load_,
+                C.EV_STATE.name: ev}))
         if k < N:
             plant.advance(k, volt[0], volt[1], load_[0])
         if progress is not None and (k & 1023) == 0:

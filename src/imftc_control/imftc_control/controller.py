@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from imftc_control.ftc import FaultTolerance, FTCParams
-from imftc_control.iolc import IOLC, IOLCParams
+from imftc_control.iolc import IOLC, IOLCParams, limit_voltage
 
 
 class DriveController:
@@ -28,13 +28,7 @@ class DriveController:
         not used: see FaultTolerance); y: raw measured current."""
         ftc = self.ftc.step(y[0], y[1], x_hat)
         u_a, u_b = self.iolc.step(x_hat, ref)
-        u_a += ftc.u_ad[0]
-        u_b += ftc.u_ad[1]
-        mag = math.hypot(u_a, u_b)
-        if mag > self.u_max:
-            s = self.u_max / mag
-            u_a *= s
-            u_b *= s
+        u_a, u_b, _ = limit_voltage(u_a + ftc.u_ad[0], u_b + ftc.u_ad[1], self.u_max)
         ftc.hold(x_hat, u_a, u_b)
         return u_a, u_b
 

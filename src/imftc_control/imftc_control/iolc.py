@@ -150,6 +150,19 @@ class IOLCParams:
         return tuple(out)
 
 
+def limit_voltage(ua: float, ub: float, Vmax: float):
+    """Scale (ua, ub) onto the circle |u| = Vmax, keeping its angle (SVPWM linear range).
+
+    Returns (ua, ub, saturated). One definition for the IOLC and for the controller's total
+    (IOLC + eq. 43) voltage.
+    """
+    mag2 = ua * ua + ub * ub
+    if mag2 > Vmax * Vmax:
+        s = Vmax / math.sqrt(mag2)
+        return ua * s, ub * s, True
+    return ua, ub, False
+
+
 def lie_derivatives(c: MotorCoeffs, i_sa, i_sb, phi_ra, phi_rb, omega, T_L=0.0):
     """Outputs, first derivatives, L_f^2 h and E(x) (paper eq. 19-25, corrected, see module doc).
 
@@ -245,15 +258,7 @@ class IOLC:
             self.buildup = True
         if self.buildup:
             ua, ub = self._build_flux(i_a, i_b, pa, pb, y1, phr)
-            mag2 = ua * ua + ub * ub
-            Vmax = self.Vmax
-            if mag2 > Vmax * Vmax:
-                s = Vmax / math.sqrt(mag2)
-                ua *= s
-                ub *= s
-                self.saturated = True
-            else:
-                self.saturated = False
+            ua, ub, self.saturated = limit_voltage(ua, ub, self.Vmax)
             return ua, ub
 
         a1, a2, a3, a4, a5, p, kJ, fJ = self._c
@@ -290,14 +295,9 @@ class IOLC:
             ct = math.cos(th)
             st = math.sin(th)
             ua, ub = ct * ua - st * ub, st * ua + ct * ub
-        mag2 = ua * ua + ub * ub
-        Vmax = self.Vmax
-        if mag2 > Vmax * Vmax:
-            s = Vmax / math.sqrt(mag2)
-            ua *= s
-            ub *= s
-            self.saturated = True
-            if self.params.integral:
+        ua, ub, self.saturated = limit_voltage(ua, ub, self.Vmax)
+        if self.params.integral:
+            if self.saturated:
                 # conditional integration: while saturated only unwind (towards 0, not past it)
                 z = self.z_phi
                 if e1 * z < 0.0:
@@ -307,9 +307,7 @@ class IOLC:
                 if e2 * z < 0.0:
                     zn = z + self.Ts * e2
                     self.z_w = zn if zn * z > 0.0 else 0.0
-        else:
-            self.saturated = False
-            if self.params.integral:
+            else:
                 self.z_phi += self.Ts * e1
                 self.z_w += self.Ts * e2
         return ua, ub

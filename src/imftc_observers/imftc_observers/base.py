@@ -89,6 +89,17 @@ class Observer(abc.ABC):
         """Restart from the given estimate (bumpless observer swap); see the subclasses."""
 
     # -- conveniences shared by both observers (not part of the paper) -------------------
+    def _setup(self, motor, Ts: float, params, default_params):
+        """Validated construction shared by both observers; returns the NOMINAL eq. 5
+        coefficients (the observers never see the plant's Rs/Rr change)."""
+        motor.validate()
+        self.params = default_params() if params is None else params
+        self.params.validate()
+        self.motor = motor
+        self.Ts = check_Ts(Ts)
+        self.coeffs = motor.coefficients()
+        return self.coeffs
+
     @property
     def omega_hat(self) -> float:
         """Estimated mechanical speed (rad/s)."""

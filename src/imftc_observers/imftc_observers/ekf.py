@@ -46,7 +46,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from .base import Observer, check_state, check_Ts
+from .base import Observer, check_state
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
 
@@ -153,13 +153,7 @@ class ExtendedKalmanFilter(Observer):
 
     def __init__(self, motor, Ts: float, params: Optional[EKFParams] = None,
                  x0: Optional[Sequence[float]] = None):
-        motor.validate()
-        self.params = EKFParams() if params is None else params
-        self.params.validate()
-        self.motor = motor
-        self.Ts = check_Ts(Ts)
-        c = motor.coefficients()          # NOMINAL parameters
-        self.coeffs = c
+        c = self._setup(motor, Ts, params, EKFParams)
         p = self.params
         self._Q = np.diag(np.asarray(p.q, dtype=float))
         self._r1 = float(p.r[0])

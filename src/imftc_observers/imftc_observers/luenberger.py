@@ -87,7 +87,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
-from .base import Observer, check_state, check_Ts
+from .base import Observer, check_state
 
 __all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
 
@@ -163,13 +163,7 @@ class LuenbergerObserver(Observer):
 
     def __init__(self, motor, Ts: float, params: Optional[LOParams] = None,
                  x0: Optional[Sequence[float]] = None):
-        motor.validate()
-        self.params = LOParams() if params is None else params
-        self.params.validate()
-        self.motor = motor
-        self.Ts = check_Ts(Ts)
-        c = motor.coefficients()          # NOMINAL parameters
-        self.coeffs = c
+        c = self._setup(motor, Ts, params, LOParams)
         p = self.params
         # constants of the hot path
         self._a1 = c.a1

@@ -75,19 +75,17 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
             print(f'swap_observer: {target} is already active')
             return 0
         old = [o for o, s in states.items() if s == State.PRIMARY_STATE_ACTIVE]
-        for o in old:
+
+        def transition(observer, tid, verb):
             req = ChangeState.Request()
-            req.transition.id = Transition.TRANSITION_DEACTIVATE
-            r = call(node.create_client(ChangeState, f'/{names[o]}/change_state'), req,
-                     f'deactivate {names[o]}')
+            req.transition.id = tid
+            r = call(node.create_client(ChangeState, f'/{names[observer]}/change_state'), req,
+                     f'{verb} {names[observer]}')
             if not r.success:
-                raise RuntimeError(f'{names[o]} refused to deactivate')
-        req = ChangeState.Request()
-        req.transition.id = Transition.TRANSITION_ACTIVATE
-        r = call(node.create_client(ChangeState, f'/{names[target]}/change_state'), req,
-                 f'activate {names[target]}')
-        if not r.success:
-            raise RuntimeError(f'{names[target]} refused to activate')
+                raise RuntimeError(f'{names[observer]} refused to {verb}')
+        for o in old:   # deactivate first: the hand-over is published at this transition
+            transition(o, Transition.TRANSITION_DEACTIVATE, 'deactivate')
+        transition(target, Transition.TRANSITION_ACTIVATE, 'activate')
         deadline = time.monotonic() + a.timeout
         while old and 'k' not in handover and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)

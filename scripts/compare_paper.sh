@@ -50,7 +50,7 @@ while true; do
   [ $running -eq 0 ] && break
   p=""
   for obs in lo ekf; do
-    q=$(grep -o 'progress: t = [0-9.]*' "$run/$obs-ftc.logs/plant.log" 2>/dev/null | tail -1 | cut -d' ' -f4)
+    q=$(cat "$run/$obs-ftc.logs/"*.log 2>/dev/null | grep -o 'progress: t = [0-9.]*' | tail -1 | cut -d' ' -f4)
     p="$p  $obs-ftc t = ${q:-0} s"
   done
   if [ "$p" != "$last" ]; then echo "compare_paper: $((SECONDS - t0)) s:$p" >&2; last=$p; fi

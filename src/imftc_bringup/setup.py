@@ -20,6 +20,7 @@ setup(
         'console_scripts': [
             'sim = imftc_bringup.sim:main',
             'recorder_node = imftc_bringup.recorder_node:main',
+            'container = imftc_bringup.container:main',
             'replayer_node = imftc_bringup.replayer_node:main',
             'swap_observer = imftc_bringup.swap:main',
             'report = imftc_bringup.report:main',

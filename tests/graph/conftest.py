@@ -126,3 +126,27 @@ def plant_progress(log: pathlib.Path) -> float:
     if not lines:
         return -1.0
     return float(lines[-1].split('progress: t = ')[1].split()[0])
+
+
+def group_log(bag: pathlib.Path, node: str) -> pathlib.Path:
+    """The log of the process that holds `node` in the run recording `bag` (run_graph.sh writes
+    one log per process: <bag>.logs/<node>+<node>....log, or all.log for one container)."""
+    logs = bag.with_suffix('.logs')
+    for log in sorted(logs.glob('*.log')):
+        if log.stem == 'all' or node in log.stem.split('+'):
+            return log
+    return logs / f'{node}.log'    # not yet created: callers poll
+
+
+def graph_processes(launcher_pid: int) -> dict:
+    """{pid: [node names]} of the container processes the launcher (run_graph) started."""
+    out = subprocess.run(['pgrep', '-P', str(launcher_pid)], capture_output=True, text=True)
+    found = {}
+    for p in out.stdout.split():
+        try:
+            argv = open(f'/proc/{p}/cmdline', 'rb').read().split(b'\0')
+        except FileNotFoundError:
+            continue
+        if b'--nodes' in argv:
+            found[int(p)] = argv[argv.index(b'--nodes') + 1].decode().split(',')
+    return found

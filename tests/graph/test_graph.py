@@ -8,7 +8,8 @@ import time
 
 import pytest
 
-from conftest import SMOKE, node_exe, plant_progress, script, wait_until
+from conftest import (SMOKE, graph_processes, group_log, node_exe, plant_progress, script,
+                      wait_until)
 
 from imftc_common import contract as C
 from imftc_common.bag import BagReader
@@ -24,14 +25,21 @@ def run_sim(tmp_path, observer='ekf', scenario=SMOKE, ftc=True):
     return out
 
 
-def test_smoke_graph_equals_monolithic_simulator(procs, tmp_path):
+GROUPS = 'plant+fault_injector+ev,observer_lo+observer_ekf+controller,recorder'
+
+
+@pytest.mark.parametrize('placement', ['all', 'none', GROUPS])
+def test_smoke_graph_equals_monolithic_simulator(procs, tmp_path, placement):
     bag = tmp_path / 'graph.mcap'
     g = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
-                                  '--observer', 'ekf', '--out', bag])
+                                  '--observer', 'ekf', '--out', bag, '--placement', placement])
     assert g.wait(timeout=300) == 0, g.text()
     sim = run_sim(tmp_path)
-    # Same stages, same inputs, same order, exact codec, canonical step order: same bytes.
+    # Same stages, same inputs, same order, exact codec, canonical step order: same bytes,
+    # wherever the nodes run.
     assert bag.read_bytes() == sim.read_bytes()
+    if placement != 'all':
+        return   # the readers below decode the same bytes
     r = BagReader(bag)
     assert r.counts() == {t.name: N_SMOKE + 1 for t in C.ALL_TOPICS}
     # independent strict readers decode every message
@@ -47,38 +55,15 @@ def test_smoke_graph_equals_monolithic_simulator(procs, tmp_path):
     assert m == n
 
 
-def slow_graph(procs, tmp_path, observer='lo', realtime='0.05', name='run_graph'):
+def slow_graph(procs, tmp_path, observer='lo', realtime='0.05', name='run_graph',
+               placement='all'):
     """A graph paced to 1/20 of real time (20 s for smoke.yaml): long enough to act on it."""
     bag = tmp_path / f'{name}.mcap'
     env = dict(procs.env, IMFTC_PROGRESS_PERIOD='0.2')
     g = procs.start(name, ['bash', script('run_graph.sh'), '--scenario', SMOKE, '--observer',
-                           observer, '--out', bag, '--realtime', realtime], env=env)
-    plant_log = bag.with_suffix('.logs') / 'plant.log'
-    return g, bag, plant_log
-
-
-def node_pid(name: str, bag) -> int:
-    """PID of a graph node (matched by its node name and this run's output path)."""
-    out = subprocess.run(['pgrep', '-f', f'__node:={name} .*'], capture_output=True, text=True)
-    for pid in out.stdout.split():
-        cmd = open(f'/proc/{pid}/cmdline', 'rb').read().replace(b'\0', b' ').decode()
-        if str(SMOKE) in cmd and f'__node:={name} ' in cmd:
-            return int(pid)
-    raise AssertionError(f'no process for node {name}')
-
-
-def children(pid: int):
-    """The node processes run_graph.sh started (its children running a ROS node)."""
-    out = subprocess.run(['pgrep', '-P', str(pid)], capture_output=True, text=True)
-    pids = []
-    for p in out.stdout.split():
-        try:
-            cmd = open(f'/proc/{p}/cmdline', 'rb').read()
-        except FileNotFoundError:
-            continue
-        if b'__node:=' in cmd:
-            pids.append(int(p))
-    return pids
+                           observer, '--out', bag, '--realtime', realtime,
+                           '--placement', placement], env=env)
+    return g, bag, lambda: plant_progress(group_log(bag, 'plant'))
 
 
 def alive(pids):
@@ -93,18 +78,8 @@ def alive(pids):
     return out
 
 
-def test_killed_node_stops_the_run_and_leaves_a_readable_bag(procs, tmp_path):
-    g, bag, plant_log = slow_graph(procs, tmp_path)
-    wait_until(lambda: plant_progress(plant_log) > 0.1, 120, 'the run to reach t = 0.1 s')
-    victim = node_pid('observer_lo', bag)
-    import os
-    os.kill(victim, signal.SIGKILL)
-    t0 = time.monotonic()
-    rc = g.wait(timeout=30)
-    assert time.monotonic() - t0 < 2.0, 'run_graph took more than 2 s to stop'
-    assert rc != 0
-    assert re.search(r"node 'observer_lo' exited with code", g.text()), g.text()
-    # the recorder was stopped cleanly: a finalised bag with every complete step
+def assert_finalised_prefix(bag):
+    """A finalised bag (summary, indexes) holding steps 0..K-1 of every topic, K > 0."""
     r = BagReader(bag)
     counts = r.counts()
     k_last = min(counts.values())
@@ -117,17 +92,64 @@ def test_killed_node_stops_the_run_and_leaves_a_readable_bag(procs, tmp_path):
         assert stamps[:k_last] == [k * Ts_ns for k in range(k_last)], topic
 
 
-def test_sigint_stops_every_node_within_5_s_and_finalises_the_bag(procs, tmp_path):
-    g, bag, plant_log = slow_graph(procs, tmp_path)
-    wait_until(lambda: plant_progress(plant_log) > 0.05, 120, 'the run to start')
-    nodes = children(g.pid)
-    assert len(nodes) == 7, nodes
+@pytest.mark.parametrize('placement, victim, named', [
+    ('none', 'observer_lo', r"node 'observer_lo' was killed by SIGKILL"),
+    (GROUPS, 'observer_lo',
+     r'process holding nodes controller, observer_lo, observer_ekf was killed by SIGKILL'),
+])
+def test_killed_process_stops_the_run_and_leaves_a_readable_bag(procs, tmp_path, placement,
+                                                                 victim, named):
+    g, bag, progress = slow_graph(procs, tmp_path, placement=placement)
+    wait_until(lambda: progress() > 0.1, 120, 'the run to reach t = 0.1 s')
+    (pid,) = [p for p, nodes in graph_processes(g.pid).items() if victim in nodes]
+    import os
+    os.kill(pid, signal.SIGKILL)
+    t0 = time.monotonic()
+    rc = g.wait(timeout=30)
+    assert time.monotonic() - t0 < 2.0, 'run_graph took more than 2 s to stop'
+    assert rc != 0
+    assert re.search(named, g.text()), g.text()
+    # the recorder was stopped cleanly: a finalised bag with every complete step
+    assert_finalised_prefix(bag)
+
+
+def test_one_composed_node_failing_stops_the_run_and_names_it(procs, tmp_path, ros_env):
+    """A second publisher on /ev/load_torque (which only the plant takes, besides the recorder)
+    makes the plant, composed with every other node, stop: the process exits 1 naming the
+    plant, run_graph stops, the bag is finalised."""
+    g, bag, progress = slow_graph(procs, tmp_path, placement='all')
+    wait_until(lambda: progress() > 0.1, 120, 'the run to reach t = 0.1 s')
+    peer = Peer(int(ros_env['ROS_DOMAIN_ID']), neighbours=False)
+    try:
+        ipub = peer.publisher(C.LOAD_TORQUE)
+        peer.spin_until(lambda: peer.node.count_subscribers(C.LOAD_TORQUE.name) >= 2, 30,
+                        'the graph to see the intruder')
+        k = int(progress() / 200e-6) + 50
+        ipub.publish(C.codec(C.LOAD_TORQUE).encode(k * 200_000, (100.0,)))
+        assert g.wait(timeout=30) == 1
+        assert re.search(r"process holding nodes recorder, plant, .* exited with code 1: plant: "
+                         r'Intrusion: second publisher on /ev/load_torque', g.text()), g.text()
+    finally:
+        peer.close()
+    assert_finalised_prefix(bag)
+
+
+@pytest.mark.parametrize('placement, n_proc', [('all', 1), ('none', 7), (GROUPS, 3)])
+def test_sigint_stops_every_node_within_5_s_and_finalises_the_bag(procs, tmp_path, placement,
+                                                                   n_proc):
+    g, bag, progress = slow_graph(procs, tmp_path, placement=placement)
+    wait_until(lambda: progress() > 0.05, 120, 'the run to start')
+    held = graph_processes(g.pid)
+    assert len(held) == n_proc, held
+    assert sorted(n for nodes in held.values() for n in nodes) == sorted(
+        ['recorder', 'plant', 'fault_injector', 'ev', 'controller', 'observer_lo',
+         'observer_ekf'])
     g.signal(signal.SIGINT)
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
     assert time.monotonic() - t0 < 5.0
     assert rc == 130
-    assert not alive(nodes), 'node processes left running'
+    assert not alive(list(held)), 'node processes left running'
     r = BagReader(bag)          # finalised: summary and indexes present (no truncated mode)
     assert min(r.counts().values()) > 0
 
@@ -135,8 +157,8 @@ def test_sigint_stops_every_node_within_5_s_and_finalises_the_bag(procs, tmp_pat
 def test_runtime_swap_every_step_once_and_bounded_speed_deviation(procs, tmp_path):
     import numpy as np
     from imftc_bringup.report import load_run
-    g, bag, plant_log = slow_graph(procs, tmp_path, observer='lo', realtime='0.1')
-    wait_until(lambda: plant_progress(plant_log) > 0.5, 120, 'the run to reach t = 0.5 s')
+    g, bag, progress = slow_graph(procs, tmp_path, observer='lo', realtime='0.1')
+    wait_until(lambda: progress() > 0.5, 120, 'the run to reach t = 0.5 s')
     sw = subprocess.run(['bash', script('swap_observer.sh'), 'ekf'], env=procs.env,
                         capture_output=True, text=True, timeout=60)
     assert sw.returncode == 0, sw.stderr
@@ -172,16 +194,22 @@ def test_runtime_swap_every_step_once_and_bounded_speed_deviation(procs, tmp_pat
     assert track(run) < bound, f'tracking error after the swap {track(run):.3f} > {bound:.3f}'
 
 
-def plant_alone(procs, extra=()):
-    return procs.start('plant', [node_exe('imftc_plant', 'plant_node'), '--ros-args',
-                                 '-p', f'scenario:={SMOKE}', '-p', 'min_subscribers:=1',
-                                 '-p', 'stall_timeout:=30.0', *extra])
+def plant_alone(procs, extra=(), composed=False):
+    """The plant in a process of its own, or composed with the fault injector in a container
+    (the peer below then also takes the injector's outputs)."""
+    common = ['--ros-args', '-p', f'scenario:={SMOKE}', '-p', 'min_subscribers:=1',
+              '-p', 'stall_timeout:=30.0', *extra]
+    if composed:
+        return procs.start('plant', [node_exe('imftc_bringup', 'container'), '--nodes',
+                                     'plant,fault_injector', *common,
+                                     '-p', 'plant:wait_ready:=[fault_injector]'])
+    return procs.start('plant', [node_exe('imftc_plant', 'plant_node'), *common])
 
 
 class Peer:
     """An rclpy participant in the test's domain, acting as the plant's neighbours."""
 
-    def __init__(self, domain: int):
+    def __init__(self, domain: int, neighbours: bool = True):
         import rclpy
         self.rclpy = rclpy
         self.ctx = rclpy.Context()
@@ -196,10 +224,12 @@ class Peer:
         dec = C.codec(C.MOTOR_STATE)
         self.node.create_subscription(C.msg_class(C.MOTOR_STATE.type_name), C.MOTOR_STATE.name,
                                       lambda d: self.states.append(dec.decode(d)), qos, raw=True)
-        self.node.create_subscription(C.msg_class(C.CLOCK.type_name), C.CLOCK.name,
-                                      lambda d: None, qos, raw=True)
-        self.volt = self.publisher(C.VOLTAGE)
-        self.load = self.publisher(C.LOAD_TORQUE)
+        for t in (C.CLOCK, C.CURRENT_MEASURED, C.FAULT_TRUTH):   # (composed injector)
+            self.node.create_subscription(C.msg_class(t.type_name), t.name, lambda d: None, qos,
+                                          raw=True)
+        if neighbours:   # the plant's inputs
+            self.volt = self.publisher(C.VOLTAGE)
+            self.load = self.publisher(C.LOAD_TORQUE)
         del make_executor
 
     def publisher(self, topic, node=None):
@@ -225,10 +255,11 @@ def peer(ros_env):
     t.close()
 
 
-def test_nan_and_wrong_size_inputs_are_refused_and_never_reach_the_plant(procs, peer):
+@pytest.mark.parametrize('composed', [False, True])
+def test_nan_and_wrong_size_inputs_are_refused_and_never_reach_the_plant(procs, peer, composed):
     from imftc_common.scenario import load
     from imftc_plant.stages import PlantStage
-    p = plant_alone(procs)
+    p = plant_alone(procs, composed=composed)
     peer.spin_until(lambda: len(peer.states) >= 1 or not p.alive(), 60, 'state(0)')
     assert peer.states[0][0] == 0
     venc, lenc = C.codec(C.VOLTAGE), C.codec(C.LOAD_TORQUE)
@@ -246,8 +277,9 @@ def test_nan_and_wrong_size_inputs_are_refused_and_never_reach_the_plant(procs, 
     assert 'field u_alpha is nan' in p.text() and 'expected 44 bytes, got 36' in p.text()
 
 
-def test_second_publisher_on_voltage_is_detected_and_refused(procs, peer):
-    p = plant_alone(procs)
+@pytest.mark.parametrize('composed', [False, True])
+def test_second_publisher_on_voltage_is_detected_and_refused(procs, peer, composed):
+    p = plant_alone(procs, composed=composed)
     peer.spin_until(lambda: len(peer.states) >= 1, 60, 'state(0)')
     venc, lenc = C.codec(C.VOLTAGE), C.codec(C.LOAD_TORQUE)
     peer.volt.publish(venc.encode(0, (10.0, 0.0, 0.0)))
@@ -267,12 +299,20 @@ def test_second_publisher_on_voltage_is_detected_and_refused(procs, peer):
 @pytest.mark.parametrize('args, message', [
     (['--observer', 'xyz'], "unknown observer 'xyz'"),
     (['--observer', 'lo', '--scenario', '/nonexistent.yaml'], 'scenario file not found'),
+    (['--observer', 'lo', '--placement', 'plant+lidar'], "unknown node 'lidar'"),
+    (['--observer', 'lo', '--placement', 'plant+ev,ev'], "node 'ev' is in two groups"),
+    (['--observer', 'lo', '--realtime', 'fast'], "--realtime needs a number >= 0, got 'fast'"),
+    (['--observer', 'lo', '--wrap', 'gps=ip netns exec a'], "--wrap 'gps=ip netns exec a'"),
+    (['--observer', 'lo', '--placement', 'all', '--wrap', 'plant=ip netns exec a',
+      '--wrap', 'ev=ip netns exec b'], 'cannot have different wraps'),
 ])
 def test_run_graph_rejects_bad_arguments(procs, tmp_path, args, message):
     base = ['--scenario', str(SMOKE), '--out', str(tmp_path / 'x.mcap')]
     r = subprocess.run(['bash', script('run_graph.sh')] + base + args, env=procs.env,
                        capture_output=True, text=True, timeout=60)
-    assert r.returncode == 2 and message in r.stderr
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / 'x.logs').exists()     # nothing was started
 
 
 def test_node_with_bad_parameter_exits_with_one_line_naming_it(procs, tmp_path):
@@ -287,3 +327,13 @@ def test_node_with_bad_parameter_exits_with_one_line_naming_it(procs, tmp_path):
                         '-p', f'scenario:={SMOKE}', '-p', 'observer:=ukf'], env=procs.env,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "unknown observer 'ukf'" in r.stderr
+    # composed: the node with the bad parameter is named, the process exits 2
+    r = subprocess.run([node_exe('imftc_bringup', 'container'), '--nodes', 'plant,observer_lo',
+                        '--ros-args', '-p', f'scenario:={SMOKE}', '-p', 'observer_lo:observer:=ukf'],
+                       env=procs.env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip() == ("observer_lo: parameter observer: unknown observer 'ukf' "
+                                "(expected 'lo' or 'ekf')"), r.stderr
+    r = subprocess.run([node_exe('imftc_bringup', 'container'), '--nodes', 'plant,lidar',
+                        '--ros-args'], env=procs.env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'lidar' in r.stderr

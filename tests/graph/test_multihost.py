@@ -52,8 +52,9 @@ def test_graph_across_two_network_namespaces_equals_simulator(procs, tmp_path, t
     on_b = ['ev', 'controller', 'observer_lo', 'observer_ekf']
     wraps = [f'--wrap={n}=ip netns exec {a}' for n in on_a] + \
             [f'--wrap={n}=ip netns exec {b}' for n in on_b]
+    # one component container per host
     args = ['bash', script('run_graph.sh'), '--scenario', SMOKE, '--observer', 'ekf',
-            '--out', bag, '--quiet']
+            '--out', bag, '--quiet', '--placement', '+'.join(on_a) + ',' + '+'.join(on_b)]
     for w in wraps:
         args += ['--wrap', w.split('=', 1)[1]]
     g = procs.start('run_graph', args, env=env)

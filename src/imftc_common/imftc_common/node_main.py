@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 import time
 
-from imftc_common import contract as C
+from imftc_common.lockstep import NodeFailure
 from imftc_common.scenario import ScenarioError, load
 
 
@@ -53,30 +53,32 @@ class ReadyBarrier:
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.name = name
         self.ready = set()
+        self.announced = False
         self._msg = String
         self.pub = node.create_publisher(String, READY_TOPIC, qos)
         self.sub = node.create_subscription(String, READY_TOPIC,
                                             lambda m: self.ready.add(m.data), qos)
 
+    def poll(self, missing, wait_for) -> bool:
+        """One non-blocking step: announce once `missing` (what this node still lacks) is
+        empty; True once it has announced and every node of `wait_for` has announced."""
+        if not missing and not self.announced:
+            self.pub.publish(self._msg(data=self.name))
+            self.announced = True
+        return self.announced and set(wait_for) <= self.ready
+
     def wait(self, executor, unmatched, wait_for, timeout: float) -> None:
         """Spin until `unmatched()` is empty, announce, then until `wait_for` have announced."""
         deadline = time.monotonic() + timeout
-        announced = False
-        while True:
-            missing = unmatched()
-            if not missing and not announced:
-                self.pub.publish(self._msg(data=self.name))
-                announced = True
-            absent = sorted(set(wait_for) - self.ready)
-            if announced and not absent:
-                return
+        while not self.poll(unmatched(), wait_for):
             if time.monotonic() > deadline:
-                what = missing + [f'node {n} not ready' for n in absent]
+                what = unmatched() + [f'node {n} not ready'
+                                      for n in sorted(set(wait_for) - self.ready)]
                 raise RuntimeError(f'start-up barrier: after {timeout:.0f} s: ' + ', '.join(what))
             executor.spin_once(timeout_sec=0.05)
 
 
-def close_node(node) -> None:
+def close_node(node, shutdown: bool = True) -> None:
     """Destroy `node` and shut rclpy down: the `finally` of every entry point (idempotent)."""
     import rclpy
     if node is not None:
@@ -84,7 +86,7 @@ def close_node(node) -> None:
             node.destroy_node()
         except Exception:   # already destroyed by a signal-driven shutdown
             pass
-    if rclpy.ok():
+    if shutdown and rclpy.ok():
         rclpy.try_shutdown()
 
 
@@ -99,76 +101,132 @@ def make_executor():
     return EventsExecutor()
 
 
-def run(node_name: str, setup, argv=None, node_class=None) -> int:
-    """Run one lockstep node. `setup(node, scn) -> (lockstep, is_source, on_idle)`.
+class _Member:
+    """One node of the process: its rclpy node, its participant (Lockstep or recorder) and its
+    run parameters."""
 
-    node_class: a Node subclass to instantiate with the node name (default: a plain Node).
+    def __init__(self, node, module, scn_cache):
+        self.node = node
+        self.name = node.get_name()
+        path = param(node, 'scenario', '')
+        if not path:
+            raise ConfigError('parameter scenario: required (path to a scenario YAML)')
+        self.stall_timeout = param(node, 'stall_timeout', 5.0)
+        self.startup_timeout = param(node, 'startup_timeout', 60.0)
+        if self.stall_timeout <= 0 or self.startup_timeout <= 0:
+            raise ConfigError('parameter stall_timeout/startup_timeout: must be > 0')
+        null = param(node, 'null_compute', False)
+        min_subs = param(node, 'min_subscribers', -1)
+        self.wait_ready = [n for n in param(node, 'wait_ready', ['']) if n]
+        if path not in scn_cache:   # composed nodes share one parse of the same file
+            scn_cache[path] = load(path)
+        self.part = module.setup(node, scn_cache[path])
+        if min_subs >= 0:
+            self.part.expect_subscribers(min_subs)
+        if null:
+            self.part.use_null_compute()
+        self.barrier = ReadyBarrier(node, self.name)
+        self.source = self.part.role.source
+        self.deadline = None
+        self.ready = False
+
+    def try_ready(self) -> bool:
+        """One non-blocking step of the start-up barrier; start the run when complete."""
+        if self.deadline is None:
+            self.deadline = time.monotonic() + self.startup_timeout
+        missing = self.part.unmatched()
+        if self.barrier.poll(missing, self.wait_ready if self.source else ()):
+            self.part.start()
+            self.ready = True
+        elif time.monotonic() > self.deadline:
+            absent = sorted(set(self.wait_ready) - self.barrier.ready) if self.source else []
+            what = missing + [f'node {n} not ready' for n in absent]
+            raise NodeFailure(self.name, RuntimeError(
+                f'start-up barrier: after {self.startup_timeout:.0f} s: ' + ', '.join(what)))
+        return self.ready
+
+
+def run(node_name: str, module, argv=None) -> int:
+    """Run one lockstep node in this process (its own executable): see `run_nodes`."""
+    return run_nodes([(node_name, module)], argv)
+
+
+def run_nodes(instances, argv=None) -> int:  # noqa: C901 (one linear life cycle)
+    """Run several nodes in this process on one executor (ROS 2 manual composition).
+
+    instances: (node name, module) pairs; the module has ``setup(node, scn)`` returning the
+    node's participant (a ``Lockstep``, or the recorder's), and optionally ``NodeClass`` (the
+    rclpy node class, e.g. a LifecycleNode subclass). Every node stays a separate rclpy node with
+    its own name, parameters (node-specific overrides: ``-p <node>:<param>:=<value>``), topics,
+    ready barrier, stall detection and services; nothing in a node depends on whether it runs
+    alone or composed. The first failure of any node ends the process, naming that node; the
+    others are closed (the recorder finalises its bag).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     argv = sys.argv if argv is None else argv
+    label = '+'.join(n for n, _m in instances)
     try:
         rclpy.init(args=argv)
     except Exception as e:  # malformed --params-file and the like
-        print(f'{node_name}: cannot start: {str(e).splitlines()[0]}', file=sys.stderr)
+        print(f'{label}: cannot start: {str(e).splitlines()[0]}', file=sys.stderr)
         return 2
-    node = None
+    members = []
+    nodes = []
+    current = label
     code = 0
+    error = ''
     try:
-        node = node_class(node_name) if node_class is not None else rclpy.create_node(node_name)
-        path = param(node, 'scenario', '')
-        if not path:
-            raise ConfigError('parameter scenario: required (path to a scenario YAML)')
-        stall_timeout = param(node, 'stall_timeout', 5.0)
-        startup_timeout = param(node, 'startup_timeout', 60.0)
-        if stall_timeout <= 0 or startup_timeout <= 0:
-            raise ConfigError('parameter stall_timeout/startup_timeout: must be > 0')
-        null = param(node, 'null_compute', False)
-        min_subs = param(node, 'min_subscribers', -1)
-        scn = load(path)
-        ls, is_source, on_idle = setup(node, scn)
-        if min_subs >= 0:   # node run outside the full graph (replay, tests)
-            ls.expected = {n: min_subs for n in ls.expected}
-        if null:   # benchmark baseline: same topics, types and hops, trivial computation
-            zeros = [(t.name, (0.0,) * (0 if t is C.CLOCK else len(t.fields)))
-                     for t in ls.outputs]
-            ls.compute = lambda k, vals: zeros
+        scn_cache = {}
+        for name, module in instances:
+            current = name
+            cls = getattr(module, 'NodeClass', None)
+            node = cls(name) if cls is not None else rclpy.create_node(name)
+            nodes.append(node)
+            current = node.get_name()
+            members.append(_Member(node, module, scn_cache))
+        current = label
         ex = make_executor()
-        ex.add_node(node)
-        wait_ready = [n for n in param(node, 'wait_ready', ['']) if n]
-        barrier = ReadyBarrier(node, node.get_name())
-        barrier.wait(ex, lambda: ls.unmatched_inputs() + (ls.unmatched() if ls.enabled else []),
-                     wait_ready if is_source else (), startup_timeout)
-        ls.last_progress = time.monotonic()
-        if is_source:
-            ls.run_step(0, [i.initial for i in ls.inputs])
-        while not ls.done:
-            ex.spin_once(timeout_sec=0.1)
-            if on_idle is not None:
-                on_idle()
-            ls.check_stall(stall_timeout if ls.next_k > 0 else startup_timeout)
-        # reliable delivery of the last step before the DDS writers go away
-        from rclpy.duration import Duration
-        for p in ls.pubs.values():
-            p.wait_for_all_acked(Duration(seconds=5.0))
-        if ls.t_first is None:
-            node.get_logger().info(f'run complete (standby throughout), {ls.refused} refused')
-        else:
-            done = ls.t_done if ls.t_done is not None else time.monotonic()
-            n = ls.next_k - ls.first_computed
-            node.get_logger().info(f'run complete: {n} steps in {done - ls.t_first:.2f} s '
-                                   f'({n / max(done - ls.t_first, 1e-9):.0f} steps/s), '
-                                   f'{ls.refused} refused')
+        for node in nodes:
+            ex.add_node(node)
+        pending = list(members)
+        while pending:
+            pending = [m for m in pending if not m.try_ready()]
+            if pending:
+                ex.spin_once(timeout_sec=0.05)
+        supervise_at = 0.0
+        while True:
+            ex.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if now < supervise_at:   # supervise every 50 ms, not per message (~20 a step)
+                continue
+            supervise_at = now + 0.05
+            for m in members:
+                m.part.poll(m.stall_timeout if m.part.next_k > 0 else m.startup_timeout)
+            if all(m.part.done for m in members):
+                break
+        for m in members:
+            m.node.get_logger().info(m.part.finish())
     except (ScenarioError, ConfigError) as e:
-        print(f'{node_name}: {e}', file=sys.stderr)
-        code = 2
+        error, code = f'{current}: {e}', 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
-    except Exception as e:  # Stall, lost peer, core failure: one line, non-zero
-        print(f'{node_name}: {type(e).__name__}: {e}', file=sys.stderr)
-        code = 1
+    except NodeFailure as e:   # stall, lost peer, intrusion, core failure: one line, non-zero
+        error, code = str(e), 1
+    except Exception as e:
+        error, code = f'{current}: {type(e).__name__}: {e}', 1
     finally:
-        close_node(node)
+        for m in members:
+            try:
+                m.part.close()
+            except Exception as e:   # one close failing must not keep the others open
+                print(f'{m.name}: close: {type(e).__name__}: {e}', file=sys.stderr)
+                code = code or 1
+        for node in nodes:
+            close_node(node, shutdown=False)
+        close_node(None)
+    if error:   # last, after what the closes printed: the line a supervisor reports
+        print(error, file=sys.stderr)
     return code
 
 

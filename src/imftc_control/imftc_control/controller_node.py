@@ -4,7 +4,8 @@ from __future__ import annotations
 import sys
 
 from imftc_common import contract as C
-from imftc_common.lockstep import Input, Lockstep
+from imftc_common import topology as T
+from imftc_common.lockstep import Lockstep
 from imftc_common.node_main import param, run
 from imftc_control.stages import ControllerStage
 
@@ -18,12 +19,8 @@ def setup(node, scn):
         return ((C.VOLTAGE.name, volt), (C.FTC.name, ftc))
 
     # the estimate may come from either observer (runtime swap): one per step, any publisher
-    ls = Lockstep(node, scn.run.Ts_ns, scn.run.n_steps,
-                  [Input(C.ESTIMATE, single_publisher=False), Input(C.CURRENT_MEASURED),
-                   Input(C.REFERENCE)],
-                  [C.VOLTAGE, C.FTC], compute)
-    return ls, False, None
+    return Lockstep(node, scn.run.Ts_ns, scn.run.n_steps, T.CONTROLLER, compute)
 
 
 def main(argv=None):
-    sys.exit(run('controller', setup, argv))
+    sys.exit(run('controller', sys.modules[__name__], argv))

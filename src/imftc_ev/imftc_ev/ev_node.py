@@ -4,7 +4,8 @@ from __future__ import annotations
 import sys
 
 from imftc_common import contract as C
-from imftc_common.lockstep import Input, Lockstep
+from imftc_common import topology as T
+from imftc_common.lockstep import Lockstep
 from imftc_common.node_main import run
 from imftc_ev.stages import EVStage
 
@@ -16,10 +17,8 @@ def setup(node, scn):
         load, state, ref = ev.step(k, vals[0])
         return ((C.LOAD_TORQUE.name, load), (C.EV_STATE.name, state), (C.REFERENCE.name, ref))
 
-    ls = Lockstep(node, scn.run.Ts_ns, scn.run.n_steps, [Input(C.MOTOR_STATE)],
-                  [C.LOAD_TORQUE, C.EV_STATE, C.REFERENCE], compute)
-    return ls, False, None
+    return Lockstep(node, scn.run.Ts_ns, scn.run.n_steps, T.EV, compute)
 
 
 def main(argv=None):
-    sys.exit(run('ev', setup, argv))
+    sys.exit(run('ev', sys.modules[__name__], argv))

@@ -16,118 +16,106 @@ from __future__ import annotations
 
 import sys
 
+from rclpy.lifecycle import LifecycleNode
+from rclpy.lifecycle import TransitionCallbackReturn as Ret
+
 from imftc_common import contract as C
-from imftc_common.lockstep import Input, Lockstep
+from imftc_common import topology as T
+from imftc_common.lockstep import Lockstep, NodeFailure
 from imftc_common.node_main import ConfigError, param, run
 from imftc_observers.stages import ObserverStage
 
+# Steps of inputs the standby observer keeps: a take-over starts at most one step after the
+# newest input it has seen.
 STANDBY_WINDOW = 64
 
 
-def setup(node, scn):
-    from rclpy.lifecycle import TransitionCallbackReturn
-    name = param(node, 'observer', '')
-    if name not in C.OBSERVER_NAMES:
-        raise ConfigError(f"parameter observer: unknown observer '{name}' "
-                          "(expected 'lo' or 'ekf')")
-    active = param(node, 'active', True)
-    stage = ObserverStage(scn, name)
-    N = scn.run.n_steps
-    last = {'est': None}
+class ObserverNode(LifecycleNode):
+    """The observer's lifecycle node: activate/deactivate hand the estimation over."""
 
-    def compute(k, vals):
+    def setup(self, scn):
+        name = param(self, 'observer', '')
+        if name not in C.OBSERVER_NAMES:
+            raise ConfigError(f"parameter observer: unknown observer '{name}' "
+                              f"(expected {' or '.join(repr(o) for o in C.OBSERVER_NAMES)})")
+        active = param(self, 'active', True)
+        self.observer = name
+        self.Ts_ns = scn.run.Ts_ns
+        self.stage = ObserverStage(scn, name)
+        self.last_est = None
+        self.ls = Lockstep(self, scn.run.Ts_ns, scn.run.n_steps, T.OBSERVER, self._compute,
+                           frame_id=name, enabled=False, standby_window=STANDBY_WINDOW)
+        qos = C.qos_profile()
+        self.handover_pub = self.create_publisher(C.msg_class(C.HANDOVER.type_name),
+                                                  C.HANDOVER.name, qos)
+        self.handover_enc = C.codec(C.HANDOVER).encoder(name)
+        self.handover_dec = C.codec(C.HANDOVER)
+        self.pending = None          # the hand-over received, not yet taken
+        self.want_active = False
+        self.create_subscription(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name,
+                                 self._on_handover, qos, raw=True)
+        self.trigger_configure()
+        if active:
+            self.ls.enabled = True
+            self.trigger_activate()
+        return self.ls
+
+    def _compute(self, k, vals):
         meas, volt, ftc = vals
-        est = stage.step(meas, volt, ftc)
-        last['est'] = est
-        return ((C.ESTIMATE.name, est),)
+        self.last_est = self.stage.step(meas, volt, ftc)
+        return ((C.ESTIMATE.name, self.last_est),)
 
-    ls = Lockstep(node, scn.run.Ts_ns, N,
-                  [Input(C.CURRENT_MEASURED), Input(C.VOLTAGE, lag=1, initial=(0.0, 0.0, 0.0)),
-                   Input(C.FTC, lag=1, initial=(0.0,) * len(C.FTC.fields))],
-                  [C.ESTIMATE], compute, frame_id=name)
-    ls.enabled = False
-    # Standby: keep the inputs of the last STANDBY_WINDOW steps (a take-over starts at most one
-    # step after the newest input), and end with the run once every input delivered step N.
-    ls.standby_window = STANDBY_WINDOW
-
-    def standby_idle():
-        if not ls.enabled and min(k - i.lag for k, i in zip(ls.last_standby, ls.inputs)) >= N:
-            ls.done = True
-    qos = C.qos_profile()
-    handover_pub = node.create_publisher(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name, qos)
-    handover_enc = C.codec(C.HANDOVER).encoder(name)
-    ho_dec = C.codec(C.HANDOVER)
-    pending = {'handover': None, 'want_active': False}
-
-    def take_over():
-        ho = pending['handover']
-        pending['handover'] = None
-        vals, frame = ho
+    def _take_over(self):
+        vals, frame = self.pending
+        self.pending = None
         k0 = int(vals[-1])
         if k0 > 0:
-            stage.reset(vals[:-1])
-        ls._prune(k0)
-        ls.next_k = k0
-        ls.enabled = True
-        node.get_logger().info(f'active from step {k0} (hand-over from {frame})')
-        ls.last_progress = __import__('time').monotonic()
-        ls._advance()
+            self.stage.reset(vals[:-1])
+        self.get_logger().info(f'active from step {k0} (hand-over from {frame})')
+        self.ls.take_over(k0)
 
-    def on_handover(data):
+    def _on_handover(self, data):
         try:
-            _stamp, vals, frame = C.decode_checked(C.HANDOVER, ho_dec, data)
+            _stamp, vals, frame = C.decode_checked(C.HANDOVER, self.handover_dec, data)
         except C.ContractError as e:
-            node.get_logger().error(f'refused hand-over: {e}')
+            self.get_logger().error(f'refused hand-over: {e}')
             return
-        if frame == name:
+        if frame == self.observer:
             return
-        pending['handover'] = (vals, frame)
-        if pending['want_active'] and not ls.enabled:
-            take_over()
+        self.pending = (vals, frame)
+        if self.want_active and not self.ls.enabled:
+            self._take_over()
 
-    node.create_subscription(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name, on_handover,
-                             qos, raw=True)
+    def on_activate(self, state):
+        self.want_active = True
+        if self.pending is not None:
+            try:
+                self._take_over()
+            except NodeFailure as e:
+                # rclpy turns an exception in a transition into ERROR and logs it only:
+                # keep it for the runtime's poll, which stops the run naming this node.
+                self.ls.failure = e
+                return Ret.FAILURE
+        return super().on_activate(state)
 
-    def on_activate(state):
-        pending['want_active'] = True
-        if pending['handover'] is not None:
-            take_over()
-        return TransitionCallbackReturn.SUCCESS
-
-    def on_deactivate(state):
-        pending['want_active'] = False
-        if ls.enabled:
-            ls.enabled = False
-            k0 = ls.next_k
-            est = last['est'] if last['est'] is not None else (0.0,) * len(C.ESTIMATE.fields)
-            handover_pub.publish(handover_enc.encode(k0 * scn.run.Ts_ns, est + (float(k0),)))
-            node.get_logger().info(f'deactivated before step {k0}')
-        return TransitionCallbackReturn.SUCCESS
-
-    node.hooks = {'activate': on_activate, 'deactivate': on_deactivate}
-    node.trigger_configure()
-    if active:
-        ls.enabled = True
-        node.trigger_activate()
-    return ls, False, standby_idle
+    def on_deactivate(self, state):
+        self.want_active = False
+        if self.ls.enabled:
+            k0 = self.ls.stand_by()
+            est = self.last_est if self.last_est is not None else (0.0,) * len(C.ESTIMATE.fields)
+            self.handover_pub.publish(self.handover_enc.encode(k0 * self.Ts_ns,
+                                                               est + (float(k0),)))
+            self.get_logger().info(f'deactivated before step {k0}')
+        return super().on_deactivate(state)
 
 
-def _node_class():
-    from rclpy.lifecycle import LifecycleNode
 
-    class ObserverNode(LifecycleNode):
-        """Lifecycle node whose activate/deactivate transitions run the hand-over hooks."""
+NodeClass = ObserverNode
 
-        hooks = {}
 
-        def on_activate(self, state):
-            return self.hooks['activate'](state)
-
-        def on_deactivate(self, state):
-            return self.hooks['deactivate'](state)
-
-    return ObserverNode
+def setup(node, scn):
+    return node.setup(scn)
 
 
 def main(argv=None):
-    sys.exit(run('observer', setup, argv, node_class=_node_class()))
+    sys.exit(run('observer', sys.modules[__name__], argv))

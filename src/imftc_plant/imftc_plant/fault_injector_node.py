@@ -4,7 +4,8 @@ from __future__ import annotations
 import sys
 
 from imftc_common import contract as C
-from imftc_common.lockstep import Input, Lockstep
+from imftc_common import topology as T
+from imftc_common.lockstep import Lockstep
 from imftc_common.node_main import run
 from imftc_plant.stages import InjectorStage
 
@@ -16,10 +17,8 @@ def setup(node, scn):
         meas, truth = inj.step(k, vals[0])
         return ((C.CURRENT_MEASURED.name, meas), (C.FAULT_TRUTH.name, truth))
 
-    ls = Lockstep(node, scn.run.Ts_ns, scn.run.n_steps, [Input(C.MOTOR_STATE)],
-                  [C.CURRENT_MEASURED, C.FAULT_TRUTH], compute)
-    return ls, False, None
+    return Lockstep(node, scn.run.Ts_ns, scn.run.n_steps, T.FAULT_INJECTOR, compute)
 
 
 def main(argv=None):
-    sys.exit(run('fault_injector', setup, argv))
+    sys.exit(run('fault_injector', sys.modules[__name__], argv))

@@ -5,7 +5,8 @@ import sys
 import time
 
 from imftc_common import contract as C
-from imftc_common.lockstep import Input, Lockstep
+from imftc_common import topology as T
+from imftc_common.lockstep import Lockstep
 from imftc_common.node_main import ConfigError, param, progress_printer, run
 from imftc_plant.stages import PlantStage
 
@@ -38,12 +39,8 @@ def setup(node, scn):
         tick(k)
         return ((C.CLOCK.name, ()), (C.MOTOR_STATE.name, plant.state_values()))
 
-    ls = Lockstep(node, scn.run.Ts_ns, N,
-                  [Input(C.VOLTAGE, lag=1, initial=(0.0, 0.0, 0.0)),
-                   Input(C.LOAD_TORQUE, lag=1, initial=(0.0,))],
-                  [C.CLOCK, C.MOTOR_STATE], compute)
-    return ls, True, None
+    return Lockstep(node, scn.run.Ts_ns, N, T.PLANT, compute)
 
 
 def main(argv=None):
-    sys.exit(run('plant', setup, argv))
+    sys.exit(run('plant', sys.modules[__name__], argv))

@@ -1,0 +1,272 @@
+"""Run the drive as a ROS 2 node graph and record it to an MCAP bag (scripts/run_graph.sh).
+
+    run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
+                 [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
+
+The processes come from the topology (``imftc_common.topology``): ``--placement`` groups the
+graph's nodes into processes (``all``: one component container with every node, the default,
+fastest measured here: docs/performance.md; ``none``: one process per node; GROUPS e.g.
+``plant+fault_injector+ev,observer_lo+observer_ekf+controller,recorder``). Each group runs as
+one ``container`` process in its own process group; ``--wrap NODE=COMMAND`` runs the group that
+holds NODE under a command prefix (e.g. ``ip netns exec hostA``: docs/multihost.md).
+
+Every process it started is stopped by it (normal end, failure, Ctrl-C, SIGTERM: SIGINT, 5 s
+grace, SIGKILL of the process group). A process that dies is noticed within 0.1 s: the run stops
+and the error names the nodes it held. Exit codes: 0 done, 1 a node failed, 2 bad arguments,
+130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import pathlib
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from imftc_common import topology as T
+
+DEFAULT_PLACEMENT = 'all'
+ROOT = pathlib.Path(os.environ.get('IMFTC_ROOT', pathlib.Path(__file__).resolve().parents[3]))
+
+
+class Usage(Exception):
+    """Bad arguments: one line, exit 2."""
+
+
+class Group:
+    """One process of the graph: the nodes it holds, its command, its log."""
+
+    def __init__(self, nodes, cmd, log: pathlib.Path):
+        self.nodes = nodes
+        self.label = '+'.join(nodes)
+        self.cmd = cmd
+        self.log = log
+        self.proc = None
+        self.rc = None
+
+    def start(self, env):
+        fh = open(self.log, 'wb')
+        self.proc = subprocess.Popen(self.cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        fh.close()
+
+    def poll(self):
+        if self.rc is None and self.proc is not None:
+            self.rc = self.proc.poll()
+        return self.rc
+
+    def signal(self, sig):
+        if self.proc is not None:
+            try:
+                os.killpg(self.proc.pid, sig)
+            except (ProcessLookupError, PermissionError):
+                pass
+
+    def describe(self) -> str:
+        if len(self.nodes) == 1:
+            return f"node '{self.nodes[0]}'"
+        return f"process holding nodes {', '.join(self.nodes)}"
+
+    def why(self) -> str:
+        """The line of its log that says why it stopped."""
+        try:
+            lines = [ln for ln in self.log.read_text(errors='replace').splitlines() if ln.strip()]
+        except FileNotFoundError:
+            return 'no output'
+        names = '|'.join(map(re.escape, self.nodes))
+        pick = [ln for ln in lines if re.search(rf'error|exception|traceback|^({names}):', ln,
+                                                re.IGNORECASE)]
+        return (pick or lines or ['no output'])[-1]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):   # one line, exit 2, no usage dump
+        raise Usage(message)
+
+
+def parse(argv):
+    ap = _Parser(prog='run_graph.sh', description=__doc__.splitlines()[0])
+    ap.add_argument('--scenario', required=True)
+    ap.add_argument('--observer', required=True)
+    ap.add_argument('--no-ftc', action='store_true')
+    ap.add_argument('--out', required=True)
+    ap.add_argument('--realtime', default='0')
+    ap.add_argument('--placement', default=DEFAULT_PLACEMENT)
+    ap.add_argument('--wrap', action='append', default=[], metavar='NODE=COMMAND')
+    ap.add_argument('--quiet', action='store_true')
+    ap.add_argument('--null', action='store_true', help=argparse.SUPPRESS)  # bench baseline
+    a = ap.parse_args(argv)
+    from imftc_common import contract as C
+    if a.observer not in C.OBSERVER_NAMES:
+        raise Usage(f"unknown observer '{a.observer}' (expected "
+                    f"{' or '.join(repr(o) for o in C.OBSERVER_NAMES)})")
+    if not pathlib.Path(a.scenario).is_file():
+        raise Usage(f'scenario file not found: {a.scenario}')
+    try:
+        a.realtime = float(a.realtime)
+    except ValueError:
+        a.realtime = -1.0
+    if not (math.isfinite(a.realtime) and a.realtime >= 0):
+        raise Usage(f"--realtime needs a number >= 0, got '{argv[argv.index('--realtime') + 1]}'")
+    try:
+        a.groups = T.placement(a.placement)
+    except T.PlacementError as e:
+        raise Usage(str(e)) from None
+    a.wraps = {}
+    for w in a.wrap:
+        node, sep, cmd = w.partition('=')
+        if not sep or node not in T.BY_NAME or not cmd.strip():
+            raise Usage(f"--wrap '{w}': expected NODE=COMMAND with NODE one of "
+                        f"{', '.join(T.BY_NAME)}")
+        a.wraps[node] = shlex.split(cmd)
+    for g in a.groups:
+        prefixes = {tuple(a.wraps[n]) for n in g if n in a.wraps}
+        if len(prefixes) > 1:
+            raise Usage(f"--wrap: nodes {'+'.join(g)} run in one process and cannot have "
+                        'different wraps (choose another --placement)')
+    return a
+
+
+def node_params(a, scenario: str, out: str) -> dict:
+    """Per-node parameters of this run (the rest comes from ros_ws/params/graph.yaml)."""
+    progress = os.environ.get('IMFTC_PROGRESS_PERIOD', '2.0')
+    p = {'recorder': {'out': out},
+         'plant': {'realtime_factor': f'{a.realtime:.6f}', 'progress_period': progress,
+                   'wait_ready': '[' + ','.join(T.wait_ready()) + ']'},
+         'controller': {'ftc': 'false' if a.no_ftc else 'true'}}
+    for inst in T.GRAPH:
+        if inst.role is T.OBSERVER:
+            o = inst.params['observer']
+            p[inst.name] = {'observer': o, 'active': 'true' if o == a.observer else 'false'}
+    for inst in T.GRAPH:
+        if inst.role is not T.RECORDER:
+            p.setdefault(inst.name, {})['null_compute'] = 'true' if a.null else 'false'
+    return p
+
+
+def build_groups(a, scenario: str, out: str, logs: pathlib.Path):
+    exe = ROOT / 'ros_ws' / 'install' / 'imftc_bringup' / 'lib' / 'imftc_bringup' / 'container'
+    params = ROOT / 'ros_ws' / 'params' / 'graph.yaml'
+    per_node = node_params(a, scenario, out)
+    groups = []
+    for nodes in a.groups:
+        wrap = next((a.wraps[n] for n in nodes if n in a.wraps), [])
+        cmd = [*wrap, str(exe), '--nodes', ','.join(nodes), '--ros-args',
+               '--params-file', str(params), '-p', f'scenario:={scenario}']
+        for n in nodes:
+            for k, v in per_node.get(n, {}).items():
+                cmd += ['-p', f'{n}:{k}:={v}']
+        label = '+'.join(nodes) if len(nodes) < len(T.GRAPH) else 'all'
+        groups.append(Group(nodes, cmd, logs / f'{label}.log'))
+    return groups
+
+
+def stop_all(groups, grace: float = 5.0) -> None:
+    for g in groups:
+        if g.poll() is None:
+            g.signal(signal.SIGINT)
+    deadline = time.monotonic() + grace
+    for g in groups:
+        while g.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+    for g in groups:
+        g.signal(signal.SIGKILL)   # the whole group, stragglers included
+        if g.proc is not None:
+            try:
+                g.proc.wait(timeout=grace)
+            except subprocess.TimeoutExpired:
+                pass
+
+
+def exit_text(rc: int) -> str:
+    if rc < 0:
+        try:
+            return f'was killed by {signal.Signals(-rc).name}'
+        except ValueError:
+            return f'was killed by signal {-rc}'
+    return f'exited with code {rc}'
+
+
+def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        a = parse(argv)
+    except Usage as e:
+        print(f'run_graph: {e}', file=sys.stderr)
+        return 2
+    scenario = str(pathlib.Path(a.scenario).resolve())
+    out = pathlib.Path(a.out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    logs = out.with_suffix('.logs')
+    shutil.rmtree(logs, ignore_errors=True)
+    logs.mkdir(parents=True)
+    groups = build_groups(a, scenario, str(out), logs)
+    stopping = {'sig': None}
+
+    def on_signal(sig, _frame):
+        stopping['sig'] = sig
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    t0 = time.monotonic()
+    if not a.quiet:
+        print(f"run_graph: domain {os.environ.get('ROS_DOMAIN_ID', '0')}, scenario "
+              f"{pathlib.Path(scenario).name}, observer {a.observer}, ftc {not a.no_ftc}, "
+              f"placement {a.placement} ({len(groups)} process(es)) -> {out}", file=sys.stderr)
+    env = dict(os.environ)
+    plant_log = next(g.log for g in groups if 'plant' in g.nodes)
+    last = ''
+    try:
+        for g in groups:
+            g.start(env)
+        while True:
+            if stopping['sig'] is not None:
+                print('run_graph: interrupted, stopping all nodes', file=sys.stderr)
+                stop_all(groups)
+                return 130
+            for g in groups:
+                rc = g.poll()
+                if rc is None or rc == 0 and 'recorder' not in g.nodes:
+                    continue   # running, or done with its last step before the recorder
+                if rc != 0:
+                    print(f'run_graph: {g.describe()} {exit_text(rc)}: {g.why()} '
+                          f'(log: {g.log})', file=sys.stderr)
+                    stop_all(groups)
+                    return 1
+                # the recorder has every step: the others finish on their own (bounded wait)
+                deadline = time.monotonic() + 10.0
+                while any(h.poll() is None for h in groups) and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                failed = [h for h in groups if h.poll() not in (None, 0)]
+                stop_all(groups)
+                if failed:
+                    h = failed[0]
+                    print(f'run_graph: {h.describe()} {exit_text(h.rc)}: {h.why()} '
+                          f'(log: {h.log})', file=sys.stderr)
+                    return 1
+                if not a.quiet:
+                    print(f'run_graph: done in {time.monotonic() - t0:.0f} s -> {out}',
+                          file=sys.stderr)
+                return 0
+            if not a.quiet:
+                try:
+                    text = plant_log.read_text(errors='replace')
+                except FileNotFoundError:
+                    text = ''
+                i = text.rfind('progress: ')
+                p = text[i:].splitlines()[0] if i >= 0 else ''
+                if p and p != last:
+                    print(f'run_graph: {p}', file=sys.stderr)
+                    last = p
+            time.sleep(0.1)
+    finally:
+        stop_all(groups)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -121,11 +121,9 @@ def test_one_composed_node_failing_stops_the_run_and_names_it(procs, tmp_path, r
     wait_until(lambda: progress() > 0.1, 120, 'the run to reach t = 0.1 s')
     peer = Peer(int(ros_env['ROS_DOMAIN_ID']), neighbours=False)
     try:
-        ipub = peer.publisher(C.LOAD_TORQUE)
-        peer.spin_until(lambda: peer.node.count_subscribers(C.LOAD_TORQUE.name) >= 2, 30,
-                        'the graph to see the intruder')
-        k = int(progress() / 200e-6) + 50
-        ipub.publish(C.codec(C.LOAD_TORQUE).encode(k * 200_000, (100.0,)))
+        # matching a second writer is enough: the plant refuses /ev/load_torque as a whole at
+        # its next message on it, whatever the intruder would send
+        peer.publisher(C.LOAD_TORQUE)
         assert g.wait(timeout=30) == 1
         assert re.search(r"process holding nodes recorder, plant, .* exited with code 1: plant: "
                          r'Intrusion: second publisher on /ev/load_torque', g.text()), g.text()

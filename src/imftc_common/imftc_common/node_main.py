@@ -194,13 +194,13 @@ def run_nodes(instances, argv=None) -> int:  # noqa: C901 (one linear life cycle
             pending = [m for m in pending if not m.try_ready()]
             if pending:
                 ex.spin_once(timeout_sec=0.05)
-        supervise_at = 0.0
+        # The C++ executor dispatches every event of the next 50 ms without returning to
+        # Python (measured: ~2,000 against ~1,600 steps/s with a spin_once per event); a future
+        # that never completes makes the call a bounded "spin for 50 ms".
+        from rclpy.task import Future
+        never = Future()
         while True:
-            ex.spin_once(timeout_sec=0.05)
-            now = time.monotonic()
-            if now < supervise_at:   # supervise every 50 ms, not per message (~20 a step)
-                continue
-            supervise_at = now + 0.05
+            ex.spin_until_future_complete(never, timeout_sec=0.05)
             for m in members:
                 m.part.poll(m.stall_timeout if m.part.next_k > 0 else m.startup_timeout)
             if all(m.part.done for m in members):

@@ -14,7 +14,8 @@ dropped; a start-up barrier (every output matched with its expected subscribers 
 publish) means nothing is published into the void.
 
 Standby: a disabled Lockstep (the standby observer) follows its inputs without computing, keeps
-the most recent ``standby_window`` steps, and can ``take_over`` at any step inside that window.
+the payloads of the most recent ``STANDBY_WINDOW`` steps undecoded, and can ``take_over`` at any
+step inside that window (validating what it kept then).
 
 Failure: ``Stall`` is raised when no step completes within ``stall_timeout`` (a peer died or never
 came): the message names the missing inputs. Any exception raised while handling a message is
@@ -28,6 +29,11 @@ import time
 from imftc_common import contract as C
 from imftc_common import topology as T
 from imftc_common.topology import Input  # noqa: F401  (the nodes' import point)
+
+
+# Steps of inputs a standby (disabled) node keeps: a take-over starts at most one step after the
+# newest input it has seen.
+STANDBY_WINDOW = 64
 
 
 class Stall(RuntimeError):
@@ -51,7 +57,7 @@ class Lockstep:
     """Step engine bound to an rclpy node (composition: works for Node and LifecycleNode)."""
 
     def __init__(self, node, Ts_ns: int, n_steps: int, role: T.Role, compute, *,
-                 frame_id: str = '', enabled: bool = True, standby_window: int | None = None):
+                 frame_id: str = '', enabled: bool = True):
         self.node = node
         self.name = node.get_name()
         self.log = node.get_logger()
@@ -83,8 +89,10 @@ class Lockstep:
             self.pubs[t.name] = node.create_publisher(C.msg_class(t.type_name), t.name, qos)
             dec = C.codec(t)
             self.encoders[t.name] = dec.encoder(frame_id) if hasattr(dec, 'encoder') else dec
-        self.standby_window = standby_window
+        self.standby_window = STANDBY_WINDOW
         self.last_standby = [-1] * len(self.inputs)
+        self.raw = [dict() for _ in self.inputs]   # standby: step -> payload, recent steps
+        self.raw_floor = 0
         self.expected = T.expected_subscribers(role)
 
     # -- configuration (before the barrier) --------------------------------------------------
@@ -122,8 +130,22 @@ class Lockstep:
         return self.next_k
 
     def take_over(self, k0: int) -> None:
-        """Compute from step k0 on, with the inputs kept while standing by."""
+        """Compute from step k0 on, with the inputs kept while standing by (validated now: a
+        refused one is logged and the step waits for nothing else, as in the active path)."""
         self._prune(k0)
+        for idx, raw in enumerate(self.raw):
+            inp, buf = self.inputs[idx], self.buffers[idx]
+            for k in sorted(raw):
+                if k < k0 or k in buf:
+                    continue
+                try:
+                    out = C.decode_checked(inp.topic, self.decoders[idx], raw[k])
+                except C.ContractError as e:
+                    self.refused += 1
+                    self.log.error(f'refused message: {e}')
+                    continue
+                buf[k] = out[1] if len(out) == 2 else (out[1], out[2])
+            raw.clear()
         self.next_k = k0
         self.enabled = True
         self.last_progress = time.monotonic()
@@ -162,6 +184,9 @@ class Lockstep:
                                              for i in self.node.get_publishers_info_by_topic(
                                                  topic.name)))
                     raise Intrusion(f'second publisher on {topic.name} ({names}): input refused')
+                if not self.enabled:
+                    self._keep_raw(idx, data)
+                    return
                 try:
                     out = C.decode_checked(topic, dec, data)
                 except C.ContractError as e:
@@ -171,14 +196,6 @@ class Lockstep:
                 stamp = out[0]
                 j, rem = divmod(stamp, Ts_ns)
                 k = j + lag
-                if not self.enabled:
-                    if rem:
-                        return
-                    self.last_standby[idx] = k
-                    if self.standby_window is not None:   # standby: keep only the recent steps
-                        self._prune(k - self.standby_window)
-                    if k < self.next_k:
-                        return
                 if rem or k < self.next_k or k in buf:
                     self.refused += 1
                     why = 'not on the sample grid' if rem else 'duplicate or late'
@@ -191,6 +208,31 @@ class Lockstep:
             except Exception as e:
                 raise NodeFailure(name, e) from e
         return callback
+
+    def _keep_raw(self, idx: int, data) -> None:
+        """Standby: keep the payload of the recent steps as it came; it is validated only if
+        this node takes over (measured: decoding and pruning every message made the standby
+        observer cost ~30 % of the composed graph's throughput)."""
+        try:
+            stamp = C.stamp_of(data)
+        except Exception:   # shorter than a header: nothing to keep
+            self.refused += 1
+            self.log.error(f'refused message on {self.inputs[idx].topic.name}: not a contract '
+                           f'payload ({len(data)} bytes)')
+            return
+        j, rem = divmod(stamp, self.Ts_ns)
+        if rem:
+            return
+        k = j + self.inputs[idx].lag
+        if k > self.last_standby[idx]:
+            self.last_standby[idx] = k
+        self.raw[idx][k] = data
+        below = k - self.standby_window
+        if below > self.raw_floor:   # amortised O(1): steps leave the window one by one
+            for r in self.raw:
+                for old in range(self.raw_floor, below):
+                    r.pop(old, None)
+            self.raw_floor = below
 
     def _prune(self, below: int) -> None:
         if below > self.next_k:

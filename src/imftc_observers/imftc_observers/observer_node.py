@@ -25,11 +25,6 @@ from imftc_common.lockstep import Lockstep, NodeFailure
 from imftc_common.node_main import ConfigError, param, run
 from imftc_observers.stages import ObserverStage
 
-# Steps of inputs the standby observer keeps: a take-over starts at most one step after the
-# newest input it has seen.
-STANDBY_WINDOW = 64
-
-
 class ObserverNode(LifecycleNode):
     """The observer's lifecycle node: activate/deactivate hand the estimation over."""
 
@@ -44,7 +39,7 @@ class ObserverNode(LifecycleNode):
         self.stage = ObserverStage(scn, name)
         self.last_est = None
         self.ls = Lockstep(self, scn.run.Ts_ns, scn.run.n_steps, T.OBSERVER, self._compute,
-                           frame_id=name, enabled=False, standby_window=STANDBY_WINDOW)
+                           frame_id=name, enabled=False)
         qos = C.qos_profile()
         self.handover_pub = self.create_publisher(C.msg_class(C.HANDOVER.type_name),
                                                   C.HANDOVER.name, qos)

@@ -1,17 +1,21 @@
 #!/usr/bin/env bash
 # The main job: the paper's comparison, LO-FTC vs EKF-FTC, through the ROS 2 node graph.
-#   scripts/compare_paper.sh [--scenario FILE] [--no-baselines]
+#   scripts/compare_paper.sh [--scenario FILE] [--no-baselines] [--placement P] [--sequential]
 # Runs the scenario (default ros_ws/scenarios/paper.yaml) through two isolated graphs in
-# parallel (two ROS domains), records both bags, adds FTC-off baselines from the monolithic
+# parallel (two ROS domains; each graph one component container by default, so one graph per
+# core: the fastest arrangement measured, docs/performance.md; --sequential runs them one after
+# the other, --placement is passed to run_graph.sh), records both bags, adds FTC-off baselines from the monolithic
 # simulator (bitwise the same computation as the graph: tests/graph), and writes the report
 # into a new folder ros_ws/runs/<scenario>-<time>/. Installs everything on first use.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-scenario="$ROOT/ros_ws/scenarios/paper.yaml"; baselines=1
+scenario="$ROOT/ros_ws/scenarios/paper.yaml"; baselines=1; placement=all; sequential=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenario) scenario=${2:-}; shift 2 ;;
     --no-baselines) baselines=0; shift ;;
+    --placement) placement=${2:-}; shift 2 ;;
+    --sequential) sequential=1; shift ;;
     *) echo "compare_paper: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -19,17 +23,28 @@ done
 scenario=$(readlink -f "$scenario")
 source "$ROOT/scripts/env.sh" || exit 1
 source "$ROOT/scripts/lib.sh"
+python -c 'import sys; from imftc_common import topology as T; T.placement(sys.argv[1])' "$placement" 2>/dev/null \
+  || { echo "compare_paper: bad --placement '$placement' (see run_graph.sh --placement)" >&2; exit 2; }
 name=$(basename "$scenario" .yaml)
 run="$ROOT/ros_ws/runs/$name-$(date +%Y%m%d-%H%M%S)"; mkdir -p "$run"
 trap 'echo "compare_paper: interrupted, stopping" >&2; imftc_stop_all 6; exit 130' INT TERM
 t0=$SECONDS
 base=${ROS_DOMAIN_ID:-42}
-echo "compare_paper: $name through the node graph, LO-FTC (domain $((base + 1))) and EKF-FTC (domain $((base + 2))) in parallel -> $run" >&2
-for i in 1 2; do
-  obs=$([ $i = 1 ] && echo lo || echo ekf)
-  imftc_start "graph_$obs" "$run/$obs-ftc.out" env ROS_DOMAIN_ID=$((base + i)) \
-    bash "$ROOT/scripts/run_graph.sh" --scenario "$scenario" --observer $obs --out "$run/$obs-ftc.mcap"
-done
+how=$([ $sequential = 1 ] && echo "one after the other" || echo "in parallel")
+echo "compare_paper: $name through the node graph (placement $placement), LO-FTC (domain $((base + 1))) and EKF-FTC (domain $((base + 2))) $how -> $run" >&2
+if [ $sequential = 1 ]; then   # one process group running both graphs in turn
+  imftc_start graph_lo "$run/lo-ftc.out" bash -c '
+    env ROS_DOMAIN_ID=$1 bash "$2" --scenario "$3" --placement "$4" --observer lo --out "$5/lo-ftc.mcap" &&
+    env ROS_DOMAIN_ID=$6 bash "$2" --scenario "$3" --placement "$4" --observer ekf --out "$5/ekf-ftc.mcap" > "$5/ekf-ftc.out" 2>&1' \
+    _ $((base + 1)) "$ROOT/scripts/run_graph.sh" "$scenario" "$placement" "$run" $((base + 2))
+else
+  for i in 1 2; do
+    obs=$([ $i = 1 ] && echo lo || echo ekf)
+    imftc_start "graph_$obs" "$run/$obs-ftc.out" env ROS_DOMAIN_ID=$((base + i)) \
+      bash "$ROOT/scripts/run_graph.sh" --scenario "$scenario" --observer $obs \
+      --placement "$placement" --out "$run/$obs-ftc.mcap"
+  done
+fi
 if [ $baselines = 1 ]; then   # FTC-off references, one after the other, beside the graphs
   imftc_start baselines "$run/baselines.out" bash -c "
     python -m imftc_bringup.sim --scenario '$scenario' --observer lo --no-ftc --out '$run/lo-noftc.mcap' --quiet &&

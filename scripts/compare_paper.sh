@@ -23,8 +23,14 @@ done
 scenario=$(readlink -f "$scenario")
 source "$ROOT/scripts/env.sh" || exit 1
 source "$ROOT/scripts/lib.sh"
-python -c 'import sys; from imftc_common import topology as T; T.placement(sys.argv[1])' "$placement" 2>/dev/null \
-  || { echo "compare_paper: bad --placement '$placement' (see run_graph.sh --placement)" >&2; exit 2; }
+python - "$placement" <<'PY' || exit 2
+import sys
+from imftc_common import topology as T
+try:
+    T.placement(sys.argv[1])
+except T.PlacementError as e:
+    sys.exit(f'compare_paper: {e}')
+PY
 name=$(basename "$scenario" .yaml)
 run="$ROOT/ros_ws/runs/$name-$(date +%Y%m%d-%H%M%S)"; mkdir -p "$run"
 trap 'echo "compare_paper: interrupted, stopping" >&2; imftc_stop_all 6; exit 130' INT TERM

@@ -195,7 +195,7 @@ def _read_bag(path, topics):
     return out
 
 
-def load_run(path, label=None):
+def load_run(path, label=None, payloads=None):
     """Decode one bag into a dict of equal-length 1-D numpy arrays (+ ``meta``).
 
     Not in the paper.  Keys: t [s]; omega, omega_hat, omega_ref [rad/s]; phi (|phi_r| true),
@@ -209,7 +209,9 @@ def load_run(path, label=None):
     compensation seen after detection, None if never detected), fault_class, Ts, notes.
     """
     path = os.fspath(path)
-    raw = _read_bag(path, NEEDED)
+    # payloads: {topic name: [cdr payloads]} already in memory (a campaign's simulator run)
+    raw = _read_bag(path, NEEDED) if payloads is None else {t.name: payloads[t.name]
+                                                             for t in NEEDED}
     dec = {}
     for t in NEEDED:
         dec[t.name] = _decode_topic(path, t, raw[t.name])

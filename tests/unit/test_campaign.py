@@ -119,6 +119,10 @@ def spec_file(tmp_path, text):
     ('campaign: {base: BASE}\naxes: [{key: "faults.sensor[9].std", values: [1.0]}]\n',
      'no list item [9]'),
     ('campaign: {base: /nope.yaml}\naxes: []\n', 'scenario file not found'),
+    ('campaign: {base: BASE}\naxes: [{key: scenario.seed, values: [1, 2], names: [a]}]\n',
+     'names: one distinct name per value'),
+    ('campaign: {base: BASE, sampling: grid}\naxes: [{key: scenario.seed, range: [1, 2]}]\n',
+     'for random sampling only'),
 ])
 def test_bad_specs_are_one_line_errors_before_any_run(tmp_path, text, message):
     r = subprocess.run([sys.executable, '-m', 'imftc_bringup.campaign', '--spec',

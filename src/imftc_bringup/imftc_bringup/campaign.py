@@ -20,6 +20,8 @@ reference of the fault-induced deviation RMS(omega - omega_twin) after onset.
       set: {scenario.duration: 8.0}         # applied to every point
     axes:
       - {key: parameter_change.Rs_factor, values: [1.0, 1.5]}
+      - {key: reference.points, label: profile, names: [ramp, low],
+         values: [[[0, 0], [2, 100]], [[0, 0], [1, 5]]]}      # names: shown in table and report
       - {key: [parameter_change.Rs_factor, parameter_change.Rr_factor], values: [1.0, 2.0]}
       - {key: 'faults.sensor[3].components[0].frequency_hz', range: [10.0, 40.0]}  # random
 
@@ -53,7 +55,7 @@ import time
 import numpy as np
 
 SPEC_KEYS = {'name', 'base', 'sampling', 'samples', 'seed', 'observers', 'ftc', 'twin', 'set'}
-AXIS_KEYS = {'key', 'values', 'range', 'label'}
+AXIS_KEYS = {'key', 'values', 'range', 'label', 'names'}
 
 
 class SpecError(ValueError):
@@ -191,7 +193,7 @@ class Spec:
             for k in a:
                 if k not in AXIS_KEYS:
                     raise ValueError(f'axes[{j}].{k}: unknown key (allowed: key, values, '
-                                     'range, label)')
+                                     'range, label, names)')
             keys = a['key'] if isinstance(a['key'], list) else [a['key']]
             if not keys or not all(isinstance(k, str) for k in keys):
                 raise ValueError(f'axes[{j}].key: expected a scenario key or a list of them')
@@ -204,7 +206,12 @@ class Spec:
                 vals = a['values']
                 if not isinstance(vals, list) or not vals:
                     raise ValueError(f'axes[{j}] ({label}): values: empty axis')
-                out.append({'keys': keys, 'label': label, 'values': vals})
+                names = a.get('names')
+                if names is not None and (not isinstance(names, list) or len(names) != len(vals)
+                                          or len(set(map(str, names))) != len(names)):
+                    raise ValueError(f'axes[{j}] ({label}): names: one distinct name per value')
+                out.append({'keys': keys, 'label': label, 'values': vals,
+                            'names': [str(n) for n in names] if names else None})
             else:
                 r = a['range']
                 if (self.sampling != 'random' or not isinstance(r, list) or len(r) != 2
@@ -231,6 +238,13 @@ class Spec:
                     pt.append(copy.deepcopy(a['values'][int(rng.integers(len(a['values'])))]))
             pts.append(pt)
         return pts
+
+    @staticmethod
+    def value_name(axis, v):
+        """How a value of `axis` is shown (table, report): its name, or the value itself."""
+        if axis.get('names'):
+            return axis['names'][axis['values'].index(v)]
+        return json.dumps(v) if isinstance(v, (list, dict)) else v
 
     def scenario_of(self, point) -> dict:
         data = copy.deepcopy(self.base)
@@ -452,7 +466,7 @@ def write_table(spec: Spec, out: pathlib.Path):
             continue
         row = json.loads(f.read_text())
         for a, v in zip(spec.axes, spec.points[t['point']]):
-            row[f"axis:{a['label']}"] = json.dumps(v) if isinstance(v, (list, dict)) else v
+            row[f"axis:{a['label']}"] = spec.value_name(a, v)
         rows.append(row)
     cols = sorted({k for r in rows for k in r})
     first = ['key', 'point'] + [c for c in cols if c.startswith('axis:')] + \

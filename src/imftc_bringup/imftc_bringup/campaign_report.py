@@ -185,7 +185,7 @@ def write_campaign_report(spec, table, out_dir) -> str:
                                -(r.get('fault_dev_rms') or r.get('speed_track_rmse_post') or 0)))
         for r in rs[:3]:
             what = ', '.join(failures(r)) or f"deviation {_fmt(r.get('fault_dev_rms'), 'rad/s')}"
-            axes = ', '.join(f'{a["label"]} = {_short(val)}'
+            axes = ', '.join(f'{a["label"]} = {_short(spec.value_name(a, val))}'
                              for a, val in zip(spec.axes, spec.points[r['point']]))
             L.append(f'* {_variant_name(o, v)}, point {r["point"]} ({axes}): {what}  ')
             L.append(f'  `{rerun_command(out, r)}`')
@@ -206,11 +206,12 @@ def _variant_name(o, v):
 
 
 def _axis_values(spec, j, points):
-    vals = [spec.points[p][j] for p in points]
+    axis = spec.axes[j]
+    vals = [spec.value_name(axis, spec.points[p][j]) for p in points]
     if all(isinstance(v, (int, float)) for v in vals):
         return np.asarray(vals, float), None
-    labels = sorted({json.dumps(v) for v in vals})
-    return np.asarray([labels.index(json.dumps(v)) for v in vals], float), labels
+    labels = sorted({str(v) for v in vals})
+    return np.asarray([labels.index(str(v)) for v in vals], float), labels
 
 
 def _failure_figure(spec, idx, points, variants, out):

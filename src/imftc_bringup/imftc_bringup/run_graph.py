@@ -108,12 +108,13 @@ def parse(argv):
                     f"{' or '.join(repr(o) for o in C.OBSERVER_NAMES)})")
     if not pathlib.Path(a.scenario).is_file():
         raise Usage(f'scenario file not found: {a.scenario}')
+    given = a.realtime
     try:
-        a.realtime = float(a.realtime)
+        a.realtime = float(given)
     except ValueError:
         a.realtime = -1.0
     if not (math.isfinite(a.realtime) and a.realtime >= 0):
-        raise Usage(f"--realtime needs a number >= 0, got '{argv[argv.index('--realtime') + 1]}'")
+        raise Usage(f"--realtime needs a number >= 0, got '{given}'")
     try:
         a.groups = T.placement(a.placement)
     except T.PlacementError as e:

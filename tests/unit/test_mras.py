@@ -1,0 +1,70 @@
+"""The rotor-flux MRAS speed estimator (Schauder 1992), on the open-loop plant of the observer
+tests: 311 V / 50 Hz, 200 V / 35 Hz, reverse rotation, each with a 5 N.m load step at 1 s.
+
+Not wired into the graph yet: the observer registry that takes it (issue: architecture) comes
+next. The bounds below are what this estimator can do on nominal parameters and exact (noise-
+free) currents, with the reasons in each test.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from test_observers import K0, KL, MOTOR, SCENARIOS, TS, run, simulate
+
+from imftc_observers.mras import MRASObserver, MRASParams
+
+
+@pytest.mark.parametrize('key', sorted(SCENARIOS))
+def test_speed_and_flux_converge_from_a_wrong_speed_and_through_a_load_step(key):
+    V, f, _ = SCENARIOS[key]
+    X, U, Y = simulate(V, f, T_L=5.0 if f > 0 else -5.0)
+    obs = MRASObserver(MOTOR, TS)
+    x0 = list(X[K0, :5])
+    x0[4] *= 0.8                                        # 20 % speed error at the start
+    E, _, _ = run(obs, U, Y, K0, x0)
+    Xt = X[K0 + 1:]
+    we = np.abs(E[:, 4] - Xt[:, 4])
+    # loop bandwidth 60 rad/s: a 20 % error is gone within ~5/60 s; the high-pass on both fluxes
+    # (omega_c = 5 rad/s) leaves a start transient that dies with it: 0.3 s for both
+    settled = int(0.3 / TS)
+    before_load = slice(settled, KL - K0 - 1)
+    assert we[before_load].max() < 0.01 * abs(Xt[before_load, 4]).mean(), we[before_load].max()
+    # After the 5 N.m step the true speed itself dips and recovers over ~0.2 s; the estimate
+    # follows with the loop's lag (a / omega_b for an acceleration a): within 1 % of the speed
+    # from 0.3 s after the step on. The flux is the current model's, which the MRAS does not
+    # correct: a speed lag dw turns it by p dw Tr (0.03 rad/s -> 0.5 %), so its error follows
+    # the speed's: measured 2.0-3.3 % of |phi_r| 0.3 s after the step, 0.4-0.7 % at the end of
+    # the run while the drive still settles (bounds: 1.5x the worst of the three supplies).
+    after = slice(KL - K0 - 1 + settled, None)
+    assert we[after].max() < 0.01 * abs(Xt[after, 4]).mean(), we[after].max()
+    fe = np.hypot(E[:, 2] - Xt[:, 2], E[:, 3] - Xt[:, 3]) / np.hypot(Xt[:, 2], Xt[:, 3])
+    assert fe[after].max() < 0.05, fe[after].max()
+    assert fe[-500:].max() < 0.01, fe[-500:].max()
+
+
+def test_residual_contract_prediction_matches_the_plant():
+    """i_pred is a one-step prediction through the full model: with the true state it is within
+    the plant's own RK4 error (n_sub = 2 against the observer's one-step map: < 1 mA)."""
+    X, U, Y = simulate()
+    obs = MRASObserver(MOTOR, TS)
+    obs.reset(list(X[K0, :5]))
+    worst = 0.0
+    for k in range(K0 + 1, K0 + 200):
+        obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+        worst = max(worst, math.hypot(*obs.innovation))
+    assert worst < 1e-3, worst
+
+
+def test_reset_is_bumpless_and_parameters_are_validated():
+    X, U, Y = simulate()
+    obs = MRASObserver(MOTOR, TS)
+    E, _, _ = run(obs, U, Y, K0, list(X[K0, :5]))
+    # started from the true state, the speed moves less than 0.5 % in the first 50 ms
+    w = np.abs(E[:250, 4] - X[K0 + 1:K0 + 251, 4])
+    assert w.max() < 0.005 * X[K0, 4], w.max()
+    for bad in (dict(omega_b=0.0), dict(omega_c=-1.0), dict(phi_min=float('nan'))):
+        with pytest.raises(ValueError, match=f'observers.mras.{next(iter(bad))}'):
+            MRASParams(**bad).validate()

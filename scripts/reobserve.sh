@@ -30,8 +30,12 @@ imftc_start recorder "$work/recorder.log" "$inst/imftc_bringup/lib/imftc_bringup
 # the observer publishes only when the recorder and the replayer (its answer subscriber) match
 imftc_start observer "$work/observer.log" "$inst/imftc_observers/lib/imftc_observers/observer_node" \
   --ros-args -r "__node:=observer_$observer" "${common[@]}" -p "observer:=$observer" -p active:=true -p min_subscribers:=2
+# the replayer paces the run: its progress (steps, steps/s, ETA) goes to this script's stderr
+# (fd 3), its log to the log file
+exec 3>&2
 imftc_start replayer "$work/replayer.log" "$inst/imftc_bringup/lib/imftc_bringup/replayer_node" \
-  "$bag" --lockstep --quiet --wait-ready "observer_$observer" recorder \
+  "$bag" --lockstep --progress-fd 3 --label "reobserve $observer" \
+  --wait-ready "observer_$observer" recorder \
   --topics /motor/current_measured /control/voltage /control/ftc --ros-args -r __node:=replayer
 echo "reobserve: $observer on $(basename "$bag") ..." >&2
 while kill -0 "${IMFTC_PIDS[0]}" 2>/dev/null; do

@@ -23,6 +23,7 @@ setup(
             'replayer_node = imftc_bringup.replayer_node:main',
             'swap_observer = imftc_bringup.swap:main',
             'report = imftc_bringup.report:main',
+            'foxglove_bridge = imftc_bringup.foxglove_bridge_node:main',
         ],
     },
 )

@@ -9,6 +9,9 @@
   output. (DDS-level acknowledgements are no substitute: Fast DDS acknowledges on its
   heartbeat period, ~3 s per step - measured.)
 * ``--topics``: a subset of the bag's topics (default: all).
+* progress (``imftc_common.progress``): steps, steps/s and ETA on ``--progress-fd`` (one updating
+  line on a terminal, a line per 10 % elsewhere); re-observation sends it to its caller's stderr
+  while the replayer's own output goes to a log.
 Publishers are raw (the recorded CDR bytes go out unchanged) with the contract's QoS. Before the
 first message the replayer waits (at most ``--wait`` s) until every topic has a subscriber.
 """
@@ -33,7 +36,10 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
     ap.add_argument('--wait', type=float, default=10.0, help='s to wait for subscribers')
     ap.add_argument('--wait-ready', nargs='+', default=(), metavar='NODE',
                     help='nodes whose start-up barrier must have passed before the first message')
-    ap.add_argument('--quiet', action='store_true')
+    ap.add_argument('--quiet', action='store_true', help='no progress, no summary')
+    ap.add_argument('--progress-fd', type=int, default=2, metavar='FD',
+                    help='file descriptor of the progress display (default 2, stderr)')
+    ap.add_argument('--label', default='replay', help='name shown on the progress line')
     argv = sys.argv[1:] if argv is None else argv
     ros_args = []
     if '--ros-args' in argv:
@@ -45,6 +51,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         return 2
     from imftc_common import contract as C
     from imftc_common.bag import BagError, BagReader
+    from imftc_common.progress import Progress
     try:
         reader = BagReader(a.bag)
         in_bag = reader.topics()
@@ -61,6 +68,14 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
     if unknown:
         print(f'replay: not a contract topic: {", ".join(unknown)}', file=sys.stderr)
         return 2
+    try:
+        out = sys.stderr if a.progress_fd == 2 else open(a.progress_fd, 'w', buffering=1,
+                                                             closefd=False)
+    except OSError as e:
+        print(f'replay: --progress-fd {a.progress_fd}: {e.strerror}', file=sys.stderr)
+        return 2
+    counts = reader.counts()
+    n_steps = max(counts[t] for t in topics)     # one message per topic and step
     import rclpy
     from imftc_common.node_main import close_node
     from rclpy.duration import Duration
@@ -95,9 +110,14 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         t_start = time.monotonic()
         t0 = None
         last_stamp = None
-        t_report = time.monotonic() + 2.0
         ack = Duration(seconds=10.0)
+        progress = None if a.quiet else Progress(n_steps, a.label, file=out)
+        steps = 0
         for topic, _type, stamp, data in reader.messages(topics):
+            if stamp != last_stamp:
+                steps += 1
+                if progress is not None:
+                    progress.update_to(steps - 1)     # steps fully published so far
             if a.lockstep:
                 if last_stamp is not None and stamp != last_stamp:
                     deadline = time.monotonic() + a.timeout
@@ -117,15 +137,15 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
             pubs[topic].publish(bytes(data))
             last_stamp = stamp
             n += 1
-            if not a.quiet and time.monotonic() > t_report:
-                t_report = time.monotonic() + 2.0
-                print(f'replay: t = {stamp * 1e-9:.3f} s, {n} messages', flush=True)
         if a.lockstep and last_stamp is not None:
             deadline = time.monotonic() + a.timeout
             while answered['stamp'] < last_stamp and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
         for p in pubs.values():
             p.wait_for_all_acked(ack)
+        if progress is not None:
+            progress.update_to(steps)
+            progress.close()
         if not a.quiet:
             dt = time.monotonic() - t_start
             print(f'replay: {n} messages on {len(topics)} topics from {a.bag} in {dt:.3f} s',

@@ -150,3 +150,39 @@ class LiveServer:
 
     def stop(self) -> None:
         self.server.stop()
+
+
+def serve_run(scn, topics=C.ALL_TOPICS, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+              rate_hz: float = DEFAULT_RATE_HZ) -> LiveServer:
+    """The live server of one run (graph, replay): its topics, decimation and scenario text."""
+    from imftc_common.steps import scenario_metadata
+    every = decimation(scn.run.Ts, rate_hz)
+    meta = scenario_metadata(scn)
+    return LiveServer(channel_specs(topics), scn.run.Ts_ns, every, host=host, port=port,
+                      parameters=scenario_parameters(meta['name'], meta['yaml'], scn.run.Ts,
+                                                     every),
+                      name=f'imftc {meta["name"]}')
+
+
+def serving_line(who: str, server: LiveServer, host: str, n_topics: int, Ts: float) -> str:
+    """The line a tool prints when it serves (a launcher and the tests read the port from it)."""
+    every = round(server.decimator.period_ns / (Ts * 1e9))
+    return (f'{who}: serving ws://{host}:{server.port} ({n_topics} channels, every {every} '
+            f'steps = {1.0 / (every * Ts):g} Hz of simulation time)')
+
+
+def check_port_free(host: str, port: int) -> None:
+    """BridgeConfigError if `port` cannot be bound on `host` now (a launcher's check before it
+    starts anything; the server binds it again later, so this is a courtesy, not a lock)."""
+    import socket
+    check_port(port)
+    if port == 0:
+        return
+    s = socket.socket(socket.AF_INET6 if ':' in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((host, port))
+    except OSError as e:
+        raise BridgeConfigError(f'cannot serve on {host}:{port}: {e.strerror}') from None
+    finally:
+        s.close()

@@ -11,7 +11,7 @@ adapter. It must never hold the lockstep back, which decides how it is built:
   history); the graph's own reliable keep-all QoS (``contract.qos_profile``) would make every
   publisher wait for this process whenever it falls behind.
 * Not in the start-up barrier: the barrier counts matched subscribers per publisher
-  (``lockstep.SUBSCRIBERS``); a bridge reader matched early could stand in for a graph reader
+  (``topology.expected_subscribers``); a bridge reader matched early could stand in for a graph reader
   that has not matched yet. So the bridge creates no subscription before every node of
   ``wait_ready`` (default: all nodes of the graph) has announced itself on /imftc/ready, i.e.
   before every publisher's count was reached without it. It then announces itself (a replay
@@ -40,9 +40,9 @@ NICE = 10
 
 
 def graph_nodes():
-    """The nodes of a full run (every node subscribes to something): the default wait_ready."""
-    from imftc_common.lockstep import SUBSCRIBERS
-    return sorted({n for names in SUBSCRIBERS.values() for n in names})
+    """The nodes of a full run (topology.GRAPH): the default wait_ready."""
+    from imftc_common.topology import GRAPH
+    return [i.name for i in GRAPH]
 
 
 def bridge_qos(depth: int):
@@ -59,7 +59,6 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
     from imftc_common.bag import BagError
     from imftc_common.node_main import ConfigError, ReadyBarrier, close_node, param
     from imftc_common.scenario import ScenarioError, load
-    from imftc_common.steps import scenario_metadata
     from imftc_bringup import foxglove_bridge as F
     argv = sys.argv if argv is None else argv
     # Before any thread exists (DDS, WebSocket server): they inherit it. On a machine the drive
@@ -92,20 +91,15 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
         try:
             F.check_port(port)
             scn = load(path)
-            every = F.decimation(scn.run.Ts, rate)
+            F.decimation(scn.run.Ts, rate)
         except F.BridgeConfigError as e:
             raise ConfigError(f'parameter {e}') from None
         unknown = [n for n in names if n not in C.BY_NAME]
         if unknown:
             raise ConfigError(f'parameter topics: unknown topic(s) {", ".join(unknown)}')
         topics = [C.BY_NAME[n] for n in names] if names else list(C.ALL_TOPICS)
-        meta = scenario_metadata(scn)
-        server = F.LiveServer(
-            F.channel_specs(topics), scn.run.Ts_ns, every, host=host, port=port,
-            parameters=F.scenario_parameters(meta['name'], meta['yaml'], scn.run.Ts, every),
-            name=f'imftc {meta["name"]}')
-        print(f'foxglove_bridge: serving ws://{host}:{server.port} ({len(topics)} channels, '
-              f'every {every} steps = {1.0 / (every * scn.run.Ts):g} Hz of simulation time)',
+        server = F.serve_run(scn, topics, host=host, port=port, rate_hz=rate)
+        print(F.serving_line('foxglove_bridge', server, host, len(topics), scn.run.Ts),
               flush=True)
         ex = SingleThreadedExecutor()
         ex.add_node(node)

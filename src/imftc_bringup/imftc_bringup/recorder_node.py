@@ -7,6 +7,12 @@ can be lost. Messages are written through StepWriter (complete steps, canonical 
 reproducible files). The run ends when every topic has delivered steps 0..N; SIGINT/SIGTERM, a
 stall or the failure of a node composed with it flush what was received (nothing is dropped)
 and finalise the file (summary, indexes) before the process exits.
+
+Live view (``foxglove_port`` >= 0, ``run_graph.sh --foxglove``): the recorder already receives
+every message of the run, so it also serves them to Foxglove clients (``foxglove_bridge``
+core: the same bytes, decimated by step) instead of a viewer process adding a second delivery
+of every message (measured: docs/performance.md). Per message this costs one modulo of the
+stamp; a kept step is handed to the server's own threads, which never wait for a client.
 """
 from __future__ import annotations
 
@@ -39,6 +45,7 @@ class Recorder:
         self.topics = [C.BY_NAME[n] for n in names] if names else list(C.ALL_TOPICS)
         self.out = out
         self.N = scn.run.n_steps
+        self.live = self._live_server(node, scn)    # before the bag: a busy port creates none
         try:
             self.writer = BagWriter(out, overwrite=True)
         except BagError as e:
@@ -50,10 +57,26 @@ class Recorder:
                                               self._make_cb(t), qos, raw=True)
                      for t in self.topics]
 
+    def _live_server(self, node, scn):
+        from imftc_bringup import foxglove_bridge as F
+        port = param(node, 'foxglove_port', -1)
+        host = param(node, 'foxglove_host', F.DEFAULT_HOST)
+        rate = param(node, 'foxglove_rate_hz', F.DEFAULT_RATE_HZ)
+        if port == -1:
+            return None
+        try:
+            live = F.serve_run(scn, self.topics, host=host, port=port, rate_hz=rate)
+        except F.BridgeConfigError as e:
+            raise ConfigError(f'parameter foxglove_{e}') from None
+        print(F.serving_line(f'{self.name}: foxglove', live, host, len(self.topics),
+                             scn.run.Ts), flush=True)
+        return live
+
     def _make_cb(self, topic):
         name = topic.name
         size = C.codec(topic).size if topic is not C.ESTIMATE else None
         sw = self.sw
+        live = self.live
 
         def cb(data):
             # The recorder keeps what was published (consumers validate values); it only checks
@@ -62,7 +85,10 @@ class Recorder:
                 data = bytes(data)
                 if data[:4] != C.CDR_HEADER or (size is not None and len(data) != size):
                     raise C.ContractError(f'{name}: not a contract payload ({len(data)} bytes)')
-                sw.add(name, C.stamp_of(data), data)
+                stamp = C.stamp_of(data)
+                sw.add(name, stamp, data)
+                if live is not None:
+                    live.forward(name, stamp, data)
             except (ValueError, C.ContractError) as e:
                 self.log.error(f'not recorded: {e}')
                 return
@@ -103,6 +129,8 @@ class Recorder:
             print(f'{self.name}: bag finalised with {self.sw.next_k} complete steps and '
                   f'{partial} incomplete step(s) after them', file=sys.stderr)
         self.writer.close()
+        if self.live is not None:
+            self.live.stop()
 
 
 def setup(node, scn):

@@ -9,6 +9,9 @@
   output. (DDS-level acknowledgements are no substitute: Fast DDS acknowledges on its
   heartbeat period, ~3 s per step - measured.)
 * ``--topics``: a subset of the bag's topics (default: all).
+* ``--foxglove [PORT]``: the replayer also serves what it publishes to Foxglove clients
+  (``imftc_bringup.foxglove_bridge``: cdr channels, decimated by step, the bag's scenario as
+  parameters); then it does not wait for ROS subscribers (a viewer may be the only audience).
 * progress (``imftc_common.progress``): steps, steps/s and ETA on ``--progress-fd`` (one updating
   line on a terminal, a line per 10 % elsewhere); re-observation sends it to its caller's stderr
   while the replayer's own output goes to a log.
@@ -40,6 +43,11 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
     ap.add_argument('--progress-fd', type=int, default=2, metavar='FD',
                     help='file descriptor of the progress display (default 2, stderr)')
     ap.add_argument('--label', default='replay', help='name shown on the progress line')
+    ap.add_argument('--foxglove', nargs='?', const='8765', default=None, metavar='PORT',
+                    help='serve the replay live to Foxglove (default port 8765)')
+    ap.add_argument('--foxglove-host', default='127.0.0.1')
+    ap.add_argument('--foxglove-rate', type=float, default=50.0, metavar='HZ',
+                    help='samples per second of simulation time (default 50)')
     argv = sys.argv[1:] if argv is None else argv
     ros_args = []
     if '--ros-args' in argv:
@@ -76,6 +84,21 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         return 2
     counts = reader.counts()
     n_steps = max(counts[t] for t in topics)     # one message per topic and step
+    live = None
+    if a.foxglove is not None:
+        from imftc_bringup import foxglove_bridge as F
+        from imftc_bringup.bagtools import bag_scenario
+        from imftc_common.scenario import ScenarioError
+        try:
+            port = int(a.foxglove) if a.foxglove.lstrip('-').isdigit() else a.foxglove
+            scn, _path = bag_scenario(a.bag)
+            live = F.serve_run(scn, [C.BY_NAME[t] for t in topics], host=a.foxglove_host,
+                               port=port, rate_hz=a.foxglove_rate)
+        except (BagError, ScenarioError, F.BridgeConfigError) as e:
+            print(f'replay: --foxglove: {e}', file=sys.stderr)
+            return 2
+        print(F.serving_line('replay: foxglove', live, a.foxglove_host, len(topics),
+                             scn.run.Ts), flush=True)
     import rclpy
     from imftc_common.node_main import close_node
     from rclpy.duration import Duration
@@ -103,7 +126,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         subs = list(node.subscriptions)
         ReadyBarrier(node, 'replayer').wait(
             ex, lambda: [f'{t} (no subscriber)' for t, p in pubs.items()
-                         if p.get_subscription_count() == 0]
+                         if p.get_subscription_count() == 0 and live is None]
             + [f'{s.topic_name} (no publisher)' for s in subs if s.get_publisher_count() == 0],
             a.wait_ready, a.wait)
         n = 0
@@ -135,6 +158,8 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
                 if delay > 0:
                     time.sleep(delay)    # pacing to the recorded clock, not synchronisation
             pubs[topic].publish(bytes(data))
+            if live is not None:
+                live.forward(topic, stamp, data)
             last_stamp = stamp
             n += 1
         if a.lockstep and last_stamp is not None:
@@ -157,6 +182,8 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         code = 1
     finally:
         close_node(node)
+        if live is not None:
+            live.stop()
     return code
 
 

@@ -2,6 +2,7 @@
 
     run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
                  [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
+                 [--foxglove [PORT]] [--foxglove-host HOST] [--foxglove-rate HZ]
 
 The processes come from the topology (``imftc_common.topology``): ``--placement`` groups the
 graph's nodes into processes (``all``: one component container with every node, the default,
@@ -9,6 +10,12 @@ fastest measured here: docs/performance.md; ``none``: one process per node; GROU
 ``plant+fault_injector+ev,observer_lo+observer_ekf+controller,recorder``). Each group runs as
 one ``container`` process in its own process group; ``--wrap NODE=COMMAND`` runs the group that
 holds NODE under a command prefix (e.g. ``ip netns exec hostA``: docs/multihost.md).
+
+``--foxglove [PORT]`` (default port 8765, on 127.0.0.1 unless ``--foxglove-host``): the recorder
+serves the run live to Foxglove (``imftc_bringup.foxglove_bridge``; every contract topic, cdr,
+decimated to ``--foxglove-rate`` Hz of simulation time, default 50). A busy or invalid port is a
+one-line error, exit 2, before anything starts. Progress (``imftc_common.progress``): one
+updating line on a terminal, a line per 10 % elsewhere, both with steps/s and ETA.
 
 Every process it started is stopped by it (normal end, failure, Ctrl-C, SIGTERM: SIGINT, 5 s
 grace, SIGKILL of the process group). A process that dies is noticed within 0.1 s: the run stops
@@ -32,6 +39,7 @@ import time
 from imftc_common import topology as T
 
 DEFAULT_PLACEMENT = 'all'
+FOXGLOVE_PORT = 8765
 ROOT = pathlib.Path(os.environ.get('IMFTC_ROOT', pathlib.Path(__file__).resolve().parents[3]))
 
 
@@ -100,6 +108,10 @@ def parse(argv):
     ap.add_argument('--placement', default=DEFAULT_PLACEMENT)
     ap.add_argument('--wrap', action='append', default=[], metavar='NODE=COMMAND')
     ap.add_argument('--quiet', action='store_true')
+    ap.add_argument('--foxglove', nargs='?', const=str(FOXGLOVE_PORT), default=None,
+                    metavar='PORT')
+    ap.add_argument('--foxglove-host', default=None)
+    ap.add_argument('--foxglove-rate', default=None, metavar='HZ')
     ap.add_argument('--null', action='store_true', help=argparse.SUPPRESS)  # bench baseline
     a = ap.parse_args(argv)
     from imftc_common import contract as C
@@ -108,6 +120,12 @@ def parse(argv):
                     f"{' or '.join(repr(o) for o in C.OBSERVER_NAMES)})")
     if not pathlib.Path(a.scenario).is_file():
         raise Usage(f'scenario file not found: {a.scenario}')
+    from imftc_common.scenario import ScenarioError, load
+    try:
+        scn = load(a.scenario)
+    except ScenarioError as e:
+        raise Usage(str(e)) from None
+    a.n_steps, a.Ts = scn.run.n_steps, scn.run.Ts
     try:
         a.realtime = float(a.realtime)
     except ValueError:
@@ -118,6 +136,7 @@ def parse(argv):
         a.groups = T.placement(a.placement)
     except T.PlacementError as e:
         raise Usage(str(e)) from None
+    check_foxglove(a)
     a.wraps = {}
     for w in a.wrap:
         node, sep, cmd = w.partition('=')
@@ -133,13 +152,39 @@ def parse(argv):
     return a
 
 
+def check_foxglove(a) -> None:
+    """Validate the live-view options; the port must be free now (nothing started yet)."""
+    from imftc_bringup import foxglove_bridge as F
+    if a.foxglove is None:
+        if a.foxglove_host is not None or a.foxglove_rate is not None:
+            raise Usage('--foxglove-host/--foxglove-rate need --foxglove')
+        return
+    try:
+        a.foxglove = int(a.foxglove)
+    except ValueError:
+        raise Usage(f"--foxglove: port must be an integer 0..65535, got '{a.foxglove}'") from None
+    a.foxglove_host = a.foxglove_host or F.DEFAULT_HOST
+    try:
+        a.foxglove_rate = float(a.foxglove_rate or F.DEFAULT_RATE_HZ)
+    except ValueError:
+        raise Usage(f"--foxglove-rate: not a number: '{a.foxglove_rate}'") from None
+    try:
+        F.check_port_free(a.foxglove_host, a.foxglove)
+        F.decimation(1e-4, a.foxglove_rate)
+    except F.BridgeConfigError as e:
+        raise Usage(f'--foxglove: {e}') from None
+
+
 def node_params(a, scenario: str, out: str) -> dict:
     """Per-node parameters of this run (the rest comes from ros_ws/params/graph.yaml)."""
-    progress = os.environ.get('IMFTC_PROGRESS_PERIOD', '2.0')
+    progress = os.environ.get('IMFTC_PROGRESS_PERIOD', '0.5')
     p = {'recorder': {'out': out},
          'plant': {'realtime_factor': f'{a.realtime:.6f}', 'progress_period': progress,
                    'wait_ready': '[' + ','.join(T.wait_ready()) + ']'},
          'controller': {'ftc': 'false' if a.no_ftc else 'true'}}
+    if a.foxglove is not None:
+        p['recorder'].update({'foxglove_port': str(a.foxglove), 'foxglove_host': a.foxglove_host,
+                              'foxglove_rate_hz': repr(a.foxglove_rate)})
     for inst in T.GRAPH:
         if inst.role is T.OBSERVER:
             o = inst.params['observer']
@@ -165,6 +210,43 @@ def build_groups(a, scenario: str, out: str, logs: pathlib.Path):
         label = '+'.join(nodes) if len(nodes) < len(T.GRAPH) else 'all'
         groups.append(Group(nodes, cmd, logs / f'{label}.log'))
     return groups
+
+
+class LogWatch:
+    """What the launcher shows of the nodes' logs: the plant's progress (simulated time) on the
+    progress display, and once, the live-view address the recorder serves."""
+
+    PROGRESS = re.compile(r'progress: t = ([0-9.]+) /')
+    SERVING = re.compile(r'foxglove: serving (ws://\S+)')
+
+    def __init__(self, plant_log, recorder_log, Ts: float, progress):
+        self.plant_log, self.recorder_log = plant_log, recorder_log
+        self.Ts = Ts
+        self.progress = progress
+        self.url = None
+        self._pos = 0
+
+    def poll(self) -> None:
+        try:
+            with open(self.plant_log, 'rb') as f:   # only the lines appended since last time
+                f.seek(self._pos)
+                data = f.read()
+        except FileNotFoundError:
+            data = b''
+        cut = data.rfind(b'\n') + 1
+        self._pos += cut
+        times = self.PROGRESS.findall(data[:cut].decode(errors='replace'))
+        if times:
+            self.progress.update_to(round(float(times[-1]) / self.Ts))
+        if self.url is None:
+            try:
+                m = self.SERVING.search(self.recorder_log.read_text(errors='replace'))
+            except FileNotFoundError:
+                m = None
+            if m:
+                self.url = m.group(1)
+                print(f'run_graph: live view in Foxglove: {self.url} (layout: '
+                      'ros_ws/foxglove/imftc_layout.json)', file=sys.stderr, flush=True)
 
 
 def stop_all(groups, grace: float = 5.0) -> None:
@@ -219,8 +301,12 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
               f"{pathlib.Path(scenario).name}, observer {a.observer}, ftc {not a.no_ftc}, "
               f"placement {a.placement} ({len(groups)} process(es)) -> {out}", file=sys.stderr)
     env = dict(os.environ)
-    plant_log = next(g.log for g in groups if 'plant' in g.nodes)
-    last = ''
+    progress = watch = None
+    if not a.quiet:
+        from imftc_common.progress import Progress
+        progress = Progress(a.n_steps, 'run_graph')
+        watch = LogWatch(next(g.log for g in groups if 'plant' in g.nodes),
+                         next(g.log for g in groups if 'recorder' in g.nodes), a.Ts, progress)
     try:
         for g in groups:
             g.start(env)
@@ -249,23 +335,19 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                     print(f'run_graph: {h.describe()} {exit_text(h.rc)}: {h.why()} '
                           f'(log: {h.log})', file=sys.stderr)
                     return 1
-                if not a.quiet:
+                if progress is not None:
+                    progress.update_to(a.n_steps)
+                    progress.close()
                     print(f'run_graph: done in {time.monotonic() - t0:.0f} s -> {out}',
                           file=sys.stderr)
                 return 0
-            if not a.quiet:
-                try:
-                    text = plant_log.read_text(errors='replace')
-                except FileNotFoundError:
-                    text = ''
-                i = text.rfind('progress: ')
-                p = text[i:].splitlines()[0] if i >= 0 else ''
-                if p and p != last:
-                    print(f'run_graph: {p}', file=sys.stderr)
-                    last = p
+            if progress is not None:
+                watch.poll()
             time.sleep(0.1)
     finally:
         stop_all(groups)
+        if progress is not None:
+            progress.close()
 
 
 if __name__ == '__main__':

@@ -38,6 +38,7 @@ class Progress:
         self.n = 0
         self.t0 = clock()
         self.closed = False
+        self._first = None       # (time, n) of the first update
         if tty is None:
             isatty = getattr(self.file, 'isatty', None)
             tty = bool(isatty and isatty())
@@ -57,6 +58,11 @@ class Progress:
         self.close()
 
     def rate(self) -> float:
+        """Units per second since the first update (start-up before it is not the rate)."""
+        if self._first is not None and self.n > self._first[1]:
+            dt = self.clock() - self._first[0]
+            if dt > 0:
+                return (self.n - self._first[1]) / dt
         dt = self.clock() - self.t0
         return self.n / dt if dt > 0 else 0.0
 
@@ -69,6 +75,8 @@ class Progress:
         n = min(int(n), self.total)
         if n <= self.n:
             return
+        if self._first is None:
+            self._first = (self.clock(), n)
         if self._bar is not None:
             self._bar.update(n - self.n)
             self.n = n

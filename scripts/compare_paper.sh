@@ -1,17 +1,21 @@
 #!/usr/bin/env bash
 # The main job: the paper's comparison, LO-FTC vs EKF-FTC, through the ROS 2 node graph.
-#   scripts/compare_paper.sh [--scenario FILE] [--no-baselines]
+#   scripts/compare_paper.sh [--scenario FILE] [--no-baselines] [--foxglove [PORT]]
 # Runs the scenario (default ros_ws/scenarios/paper.yaml) through two isolated graphs in
 # parallel (two ROS domains), records both bags, adds FTC-off baselines from the monolithic
 # simulator (bitwise the same computation as the graph: tests/graph), and writes the report
 # into a new folder ros_ws/runs/<scenario>-<time>/. Installs everything on first use.
+# --foxglove [PORT]: watch both graphs live in Foxglove, LO-FTC on PORT (default 8765) and
+# EKF-FTC on PORT+1. Progress: one updating line per graph on a terminal (steps, steps/s, ETA),
+# a line per graph and 10 % elsewhere.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-scenario="$ROOT/ros_ws/scenarios/paper.yaml"; baselines=1
+scenario="$ROOT/ros_ws/scenarios/paper.yaml"; baselines=1; fox=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenario) scenario=${2:-}; shift 2 ;;
     --no-baselines) baselines=0; shift ;;
+    --foxglove) if [[ "${2:-}" =~ ^[0-9]+$ ]]; then fox=$2; shift 2; else fox=8765; shift; fi ;;
     *) echo "compare_paper: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -19,6 +23,15 @@ done
 scenario=$(readlink -f "$scenario")
 source "$ROOT/scripts/env.sh" || exit 1
 source "$ROOT/scripts/lib.sh"
+if [ -n "$fox" ]; then   # both ports free before anything starts
+  python -c "
+import sys
+from imftc_bringup.foxglove_bridge import BridgeConfigError, DEFAULT_HOST, check_port_free
+try:
+    [check_port_free(DEFAULT_HOST, p) for p in {$fox, $fox + 1 if $fox else 0}]
+except BridgeConfigError as e:
+    sys.exit(f'compare_paper: --foxglove: {e}')" || exit 2
+fi
 name=$(basename "$scenario" .yaml)
 run="$ROOT/ros_ws/runs/$name-$(date +%Y%m%d-%H%M%S)"; mkdir -p "$run"
 trap 'echo "compare_paper: interrupted, stopping" >&2; imftc_stop_all 6; exit 130' INT TERM
@@ -27,15 +40,20 @@ base=${ROS_DOMAIN_ID:-42}
 echo "compare_paper: $name through the node graph, LO-FTC (domain $((base + 1))) and EKF-FTC (domain $((base + 2))) in parallel -> $run" >&2
 for i in 1 2; do
   obs=$([ $i = 1 ] && echo lo || echo ekf)
+  live=(); [ -n "$fox" ] && live=(--foxglove $(( fox > 0 ? fox + i - 1 : 0 )))
   imftc_start "graph_$obs" "$run/$obs-ftc.out" env ROS_DOMAIN_ID=$((base + i)) \
-    bash "$ROOT/scripts/run_graph.sh" --scenario "$scenario" --observer $obs --out "$run/$obs-ftc.mcap"
+    bash "$ROOT/scripts/run_graph.sh" --scenario "$scenario" --observer $obs --out "$run/$obs-ftc.mcap" "${live[@]}"
 done
+[ -z "$fox" ] || [ "$fox" = 0 ] || echo "compare_paper: live view in Foxglove: LO-FTC ws://127.0.0.1:$fox, EKF-FTC ws://127.0.0.1:$((fox + 1)) (layout: ros_ws/foxglove/imftc_layout.json)" >&2
 if [ $baselines = 1 ]; then   # FTC-off references, one after the other, beside the graphs
   imftc_start baselines "$run/baselines.out" bash -c "
     python -m imftc_bringup.sim --scenario '$scenario' --observer lo --no-ftc --out '$run/lo-noftc.mcap' --quiet &&
     python -m imftc_bringup.sim --scenario '$scenario' --observer ekf --no-ftc --out '$run/ekf-noftc.mcap' --quiet"
 fi
-last=""
+# progress of both graphs until they end (returns at once if one fails)
+python -m imftc_bringup.progress_watch --scenario "$scenario" \
+  --graph LO-FTC "${IMFTC_PIDS[0]}" "$run/lo-ftc.out" "$run/lo-ftc.logs" \
+  --graph EKF-FTC "${IMFTC_PIDS[1]}" "$run/ekf-ftc.out" "$run/ekf-ftc.logs"
 while true; do
   running=0; failed=""
   for i in "${!IMFTC_PIDS[@]}"; do
@@ -48,13 +66,7 @@ while true; do
   done
   if [ -n "$failed" ]; then echo "compare_paper: $failed failed; see $run" >&2; imftc_stop_all 6; exit 1; fi
   [ $running -eq 0 ] && break
-  p=""
-  for obs in lo ekf; do
-    q=$(cat "$run/$obs-ftc.logs/"*.log 2>/dev/null | grep -o 'progress: t = [0-9.]*' | tail -1 | cut -d' ' -f4)
-    p="$p  $obs-ftc t = ${q:-0} s"
-  done
-  if [ "$p" != "$last" ]; then echo "compare_paper: $((SECONDS - t0)) s:$p" >&2; last=$p; fi
-  sleep 1
+  sleep 0.2   # the FTC-off baselines, once the graphs are done
 done
 IMFTC_PIDS=()
 bags=("$run/lo-ftc.mcap" "$run/ekf-ftc.mcap"); labels=(LO-FTC EKF-FTC)

@@ -219,11 +219,11 @@ class LogWatch:
     PROGRESS = re.compile(r'progress: t = ([0-9.]+) /')
     SERVING = re.compile(r'foxglove: serving (ws://\S+)')
 
-    def __init__(self, plant_log, recorder_log, Ts: float, progress):
+    def __init__(self, plant_log, recorder_log, Ts: float, progress, announce: bool = True):
         self.plant_log, self.recorder_log = plant_log, recorder_log
         self.Ts = Ts
         self.progress = progress
-        self.url = None
+        self.url = None if announce else ''
         self._pos = 0
 
     def poll(self) -> None:

@@ -112,3 +112,44 @@ def test_a_client_that_stops_reading_never_blocks_the_server():
         srv.stop()
     assert srv.forwarded[C.MOTOR_STATE.name] == n
     assert 0 < len(c.messages) < n                # dropped for the slow client, not waited for
+
+
+def _resolve(msg, path: str):
+    """Evaluate a Foxglove message path such as 'position[4]' or 'wrench.torque.z'."""
+    import re
+    for part in path.split('.'):
+        m = re.fullmatch(r'(\w+)(?:\[(\d+)\])?', part)
+        msg = getattr(msg, m.group(1))
+        if m.group(2) is not None:
+            msg = msg[int(m.group(2))]
+    return msg
+
+
+def test_shipped_layout_is_generated_and_every_path_names_its_value():
+    """The layout's paths, applied to real messages (decoded by rosbags), give the contract
+    value they are labelled with: the layout cannot plot the wrong field."""
+    import json
+    from rosbags.typesys import Stores, get_typestore
+    from imftc_bringup import foxglove_layout as L
+    assert L.DEFAULT_OUT.read_text() == L.text()          # regenerate after a contract change
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    cfg = json.loads(L.DEFAULT_OUT.read_text())['configById']
+    checked = 0
+    for pid, panel in cfg.items():
+        for s in panel.get('paths', []):
+            topic_name, _, rest = s['value'].partition('.')
+            topic = C.BY_NAME['/' + topic_name.lstrip('/')]
+            values = [float(i + 1) for i in range(len(topic.fields))]   # value i = i + 1
+            enc = C.codec(topic)
+            enc = enc.encoder('ekf') if hasattr(enc, 'encoder') else enc
+            msg = ts.deserialize_cdr(enc.encode(1_000_000, values), topic.type_name)
+            got = _resolve(msg, rest)
+            if pid.startswith('Plot!'):
+                field = s['label'].split(' ')[0]
+                assert got == values[topic.fields.index(field)], (pid, s)
+            else:
+                assert got == 'ekf', (pid, s)                  # the observer's name
+            checked += 1
+    assert checked >= 20
+    layout_ids = json.dumps(json.loads(L.DEFAULT_OUT.read_text())['layout'])
+    assert all(f'"{pid}"' in layout_ids for pid in cfg)      # every panel is placed

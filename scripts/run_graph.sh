@@ -2,6 +2,8 @@
 # Run the drive as a ROS 2 node graph and record it to an MCAP bag.
 #   scripts/run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
 #                        [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
+#                        [--foxglove [PORT]] [--foxglove-host HOST] [--foxglove-rate HZ]
+# --foxglove: serve the run live to Foxglove (default ws://127.0.0.1:8765; README).
 # --placement: which nodes share a process (default all: one component container; none: one
 # process per node; GROUPS e.g. plant+fault_injector+ev,observer_lo+observer_ekf+controller,recorder).
 # --wrap runs the process holding NODE under a command prefix, e.g. --wrap plant="ip netns exec

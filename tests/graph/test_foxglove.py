@@ -90,17 +90,24 @@ def test_clients_see_the_recorded_values_and_a_stalled_client_does_not_stall_the
     # smoke run, more than socket buffers and the SDK's 1024-message backlog can hold
     every, every_port = start_bridge(procs, 'foxglove_bridge_all', '-p', 'rate_hz:=5000.0')
     bag = tmp_path / 'run.mcap'
-    # slowed (5 s for the 1 s run) so that a client can join mid-run; pacing is the plant's
+    # slowed (5 s for the 1 s run) so that a client can join mid-run; pacing is the plant's.
+    # --foxglove: the recorder serves the run too (no second delivery of any message)
     graph = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
                                       '--observer', 'ekf', '--out', bag, '--quiet',
-                                      '--realtime', '0.2'])
+                                      '--realtime', '0.2', '--foxglove', '0'])
+    tap_port = int(wait_until(lambda: re.search(r'live view in Foxglove: ws://127\.0\.0\.1:(\d+)',
+                                                graph.text()) or
+                              (not graph.alive() and pytest.fail(graph.text())),
+                              120, 'the run\'s live-view address').group(1))
 
     async def watch():
         first = Client(port)
+        tap = Client(tap_port)
         stalled = Client(every_port, sock=slow_socket(every_port))
-        async with first, stalled:
+        async with first, tap, stalled:
             await stalled.subscribe([t.name for t in C.ALL_TOPICS], timeout=60)
             await first.subscribe(WATCHED, timeout=60)
+            await tap.subscribe(WATCHED, timeout=60)
             assert first.server_info['supportedEncodings'] == ['cdr']
             # join mid-run: once the first client has seen 0.2 s of simulation
             await first.until(lambda: any(t >= 0.2e9 for _, t, _d in first.messages), 120,
@@ -116,14 +123,14 @@ def test_clients_see_the_recorded_values_and_a_stalled_client_does_not_stall_the
                         await c.receive(0.1)
                     while await c.receive(1.0):   # what is still queued after the run
                         pass
-                await asyncio.gather(read(first), read(second))
+                await asyncio.gather(read(first), read(second), read(tap))
             assert graph.wait(timeout=300) == 0, graph.text()   # the stalled client held nothing
             while await stalled.receive(1.0):   # only now does it read
                 pass
-        return first, second, stalled, params, joined_at
+        return first, second, tap, stalled, params, joined_at
 
     try:
-        first, second, stalled, params, joined_at = asyncio.run(
+        first, second, tap, stalled, params, joined_at = asyncio.run(
             asyncio.wait_for(watch(), timeout=600))
     except AssertionError as e:   # say what the processes said
         raise AssertionError(f'{e}\n--- bridge:\n{bridge.text()}\n--- bridge (all steps):\n'
@@ -141,7 +148,12 @@ def test_clients_see_the_recorded_values_and_a_stalled_client_does_not_stall_the
 
     a = check_against_bag(first, bagged, ts)
     b = check_against_bag(second, bagged, ts)
-    assert set(a) == set(WATCHED) == set(b)
+    r = check_against_bag(tap, bagged, ts)
+    assert set(a) == set(WATCHED) == set(b) == set(r)
+    assert tap.channels.keys() == first.channels.keys()
+    # the recorder's server: no discovery in between, it sees what the recorder records
+    for topic in WATCHED:
+        assert len(r[topic]) >= 0.6 * (N // EVERY + 1) and r[topic][-1] == N * TS_NS, topic
     # The first client sees the run from (nearly) its start to its end: 51 decimated steps; the
     # bridge's readers are created after the graph's barrier and need discovery (<~1 s wall =
     # 0.2 s of this paced run = 10 steps), best effort may drop a few under load: >= 60 %.
@@ -158,6 +170,11 @@ def test_clients_see_the_recorded_values_and_a_stalled_client_does_not_stall_the
     # instead of waiting), so it holds far fewer than the 5001 steps the bridge forwarded.
     got = [C.stamp_of(d) for tp, _t, d in stalled.messages if tp == C.MOTOR_STATE.name]
     assert 0 < len(got) < (N + 1) // 2, len(got)
+    # serving the run changed nothing in its recording: the bag is the simulator's, bit for bit
+    sim = tmp_path / 'sim.mcap'
+    assert procs.start('sim', ['bash', script('sim.sh'), '--scenario', SMOKE, '--observer',
+                               'ekf', '--out', sim]).wait(timeout=300) == 0
+    assert sim.read_bytes() == bag.read_bytes()
     every.stop()
     forwarded = re.search(r'forwarded .*?/motor/state (\d+)', every.log.read_text())
     assert forwarded and int(forwarded.group(1)) > 2 * len(got), every.log.read_text()
@@ -183,3 +200,31 @@ def test_bad_or_busy_port_is_a_one_line_error_exit_2(procs, port, why):
     finally:
         if held is not None:
             held.close()
+
+
+def one_line_exit_2(p, why):
+    assert p.wait(timeout=120) == 2
+    lines = [ln for ln in p.text().splitlines() if ln.strip() and not ln.startswith('WARNING:')]
+    assert len(lines) == 1 and why in lines[0], lines
+
+
+def test_run_graph_and_replay_refuse_a_busy_port_or_a_missing_bag_before_starting(procs,
+                                                                                 tmp_path):
+    held = socket.socket()
+    held.bind(('127.0.0.1', 0))
+    held.listen(1)
+    busy = str(held.getsockname()[1])
+    try:
+        out = tmp_path / 'never.mcap'
+        one_line_exit_2(procs.start('run_graph', [
+            'bash', script('run_graph.sh'), '--scenario', SMOKE, '--observer', 'lo', '--out',
+            out, '--foxglove', busy]), f'run_graph: --foxglove: cannot serve on 127.0.0.1:{busy}')
+        assert not out.exists() and not out.with_suffix('.logs').exists()   # nothing started
+        one_line_exit_2(procs.start('run_graph_bad', [
+            'bash', script('run_graph.sh'), '--scenario', SMOKE, '--observer', 'lo', '--out',
+            out, '--foxglove', 'http']), 'run_graph: --foxglove: port must be an integer')
+        one_line_exit_2(procs.start('replay', [
+            'bash', script('replay.sh'), tmp_path / 'missing.mcap', '--foxglove']),
+            'missing.mcap: no such file')
+    finally:
+        held.close()

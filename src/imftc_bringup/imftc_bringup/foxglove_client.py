@@ -2,6 +2,7 @@
 watch a bridge the way the Foxglove app does. Not in the paper.
 
     python -m imftc_bringup.foxglove_client PORT [--topics T ...] [--idle S] [--max-time S]
+                                                 [--wait S]
 
 connects, waits for the advertisements, subscribes (default: every channel), reads until no
 message came for ``--idle`` s (the run is over) and prints the message count per topic.
@@ -46,6 +47,17 @@ class Client:
             self.url, subprotocols=[SUBPROTOCOL, LEGACY_SUBPROTOCOL], max_size=None,
             sock=self.sock, open_timeout=10)
         return self
+
+    async def connect_within(self, timeout: float):
+        """Enter, retrying while the server is not listening yet (bounded by `timeout` s)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                return await self.__aenter__()
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(0.1)   # the server's start-up is not ours to signal
 
     async def __aexit__(self, *exc):
         await self.ws.close()
@@ -116,11 +128,15 @@ class Client:
             pass
 
 
-async def _watch(port, topics, idle, max_time):
-    async with Client(port) as c:
+async def _watch(port, topics, idle, max_time, wait):
+    c = Client(port)
+    await c.connect_within(wait)
+    try:
         await c.until(lambda: c.channels, 30.0, 'advertisement')
         await c.subscribe(topics or sorted(c.channels))
         await c.read_until_idle(idle, max_time)
+    finally:
+        await c.ws.close()
     counts = {}
     for topic, _t, _d in c.messages:
         counts[topic] = counts.get(topic, 0) + 1
@@ -133,9 +149,11 @@ def main(argv=None) -> int:
     ap.add_argument('--topics', nargs='+', default=None)
     ap.add_argument('--idle', type=float, default=5.0, help='s without a message: done')
     ap.add_argument('--max-time', type=float, default=3600.0)
+    ap.add_argument('--wait', type=float, default=0.0,
+                    help='s to retry connecting while the server is not up yet')
     a = ap.parse_args(argv)
     try:
-        counts = asyncio.run(_watch(a.port, a.topics, a.idle, a.max_time))
+        counts = asyncio.run(_watch(a.port, a.topics, a.idle, a.max_time, a.wait))
     except (OSError, AssertionError) as e:
         print(f'foxglove_client: {e}', file=sys.stderr)
         return 1

@@ -236,7 +236,7 @@ class LogWatch:
         cut = data.rfind(b'\n') + 1
         self._pos += cut
         times = self.PROGRESS.findall(data[:cut].decode(errors='replace'))
-        if times:
+        if times and self.progress is not None:
             self.progress.update_to(round(float(times[-1]) / self.Ts))
         if self.url is None:
             try:
@@ -305,8 +305,10 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
     if not a.quiet:
         from imftc_common.progress import Progress
         progress = Progress(a.n_steps, 'run_graph')
+    if progress is not None or a.foxglove is not None:   # the address is said even if --quiet
         watch = LogWatch(next(g.log for g in groups if 'plant' in g.nodes),
-                         next(g.log for g in groups if 'recorder' in g.nodes), a.Ts, progress)
+                         next(g.log for g in groups if 'recorder' in g.nodes), a.Ts, progress,
+                         announce=a.foxglove is not None)
     try:
         for g in groups:
             g.start(env)
@@ -341,7 +343,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                     print(f'run_graph: done in {time.monotonic() - t0:.0f} s -> {out}',
                           file=sys.stderr)
                 return 0
-            if progress is not None:
+            if watch is not None:
                 watch.poll()
             time.sleep(0.1)
     finally:

@@ -61,8 +61,7 @@ class Watched:
             ok = False
         if ok:
             self.progress.update_to(self.n_steps)
-        self.progress.close()
-        return ok
+        return ok   # closed with the others, in display order (tqdm redraws the lines below)
 
 
 def main(argv=None) -> int:

@@ -90,11 +90,11 @@ def test_clients_see_the_recorded_values_and_a_stalled_client_does_not_stall_the
     # smoke run, more than socket buffers and the SDK's 1024-message backlog can hold
     every, every_port = start_bridge(procs, 'foxglove_bridge_all', '-p', 'rate_hz:=5000.0')
     bag = tmp_path / 'run.mcap'
-    # slowed (5 s for the 1 s run) so that a client can join mid-run; pacing is the plant's.
+    # slowed (10 s for the 1 s run) so that a client can join mid-run; pacing is the plant's.
     # --foxglove: the recorder serves the run too (no second delivery of any message)
     graph = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
                                       '--observer', 'ekf', '--out', bag, '--quiet',
-                                      '--realtime', '0.2', '--foxglove', '0'])
+                                      '--realtime', '0.1', '--foxglove', '0'])
     tap_port = int(wait_until(lambda: re.search(r'live view in Foxglove: ws://127\.0\.0\.1:(\d+)',
                                                 graph.text()) or
                               (not graph.alive() and pytest.fail(graph.text())),
@@ -154,11 +154,12 @@ def test_clients_see_the_recorded_values_and_a_stalled_client_does_not_stall_the
     # the recorder's server: no discovery in between, it sees what the recorder records
     for topic in WATCHED:
         assert len(r[topic]) >= 0.6 * (N // EVERY + 1) and r[topic][-1] == N * TS_NS, topic
-    # The first client sees the run from (nearly) its start to its end: 51 decimated steps; the
-    # bridge's readers are created after the graph's barrier and need discovery (<~1 s wall =
-    # 0.2 s of this paced run = 10 steps), best effort may drop a few under load: >= 60 %.
+    # The first client sees the run from its first seconds to its end (51 decimated steps): the
+    # bridge's readers are created after the graph's barrier and need discovery, which took up
+    # to 2.4 s wall on the loaded 2-core machine (first sample at t = 0.48 s in a 0.2x run), i.e.
+    # 0.24 s of this 0.1x run: >= 50 % of the steps.
     for topic in WATCHED:
-        assert len(a[topic]) >= 0.6 * (N // EVERY + 1), (topic, len(a[topic]))
+        assert len(a[topic]) >= 0.5 * (N // EVERY + 1), (topic, len(a[topic]))
         assert a[topic][-1] == N * TS_NS, topic      # ... up to the last step
         # the late client got what came after it joined, to the end as well
         assert min(b[topic]) >= joined_at and b[topic][-1] == N * TS_NS, topic

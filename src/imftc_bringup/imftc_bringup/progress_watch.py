@@ -2,8 +2,8 @@
 
     python -m imftc_bringup.progress_watch --scenario FILE --graph LABEL PID OUT LOGS [...]
 
-For each graph (a ``run_graph.sh`` process PID writing its output to OUT and its nodes' logs to
-the folder LOGS) it follows the plant's progress lines (``run_graph.LogWatch``) on an
+For each graph (a ``run_graph.sh`` writing its output to OUT and its nodes' logs to the folder
+LOGS, run by the process PID, which may run several graphs one after the other) it follows the plant's progress lines (``run_graph.LogWatch``) on an
 ``imftc_common.progress`` display: on a terminal one updating line per graph, elsewhere a line
 per graph and 10 % (at most ~11 per graph). Returns 0 once every graph has ended with
 ``run_graph: done`` in its output, 1 as soon as one has ended without it (the caller reports
@@ -52,16 +52,19 @@ class Watched:
                                       announce=False)
         if self.watch is not None:
             self.watch.poll()
-        if alive(self.pid):
-            return True
-        self.ended = True
+        running = alive(self.pid)   # before reading: its last line is written before it exits
         try:
             ok = 'run_graph: done' in self.out.read_text(errors='replace')
-        except FileNotFoundError:
+        except FileNotFoundError:   # not started yet (--sequential: the second graph)
             ok = False
         if ok:
+            self.ended = True
             self.progress.update_to(self.n_steps)
-        return ok   # closed with the others, in display order (tqdm redraws the lines below)
+            return True
+        if running:
+            return True
+        self.ended = True
+        return False   # bars are closed together, in display order (tqdm redraws below)
 
 
 def main(argv=None) -> int:

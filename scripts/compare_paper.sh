@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The main job: the paper's comparison, LO-FTC vs EKF-FTC, through the ROS 2 node graph.
-#   scripts/compare_paper.sh [--scenario FILE] [--no-baselines] [--foxglove [PORT]]
+#   scripts/compare_paper.sh [--scenario FILE] [--no-baselines] [--placement P] [--sequential]
+#                            [--foxglove [PORT]]
 # Runs the scenario (default ros_ws/scenarios/paper.yaml) through two isolated graphs in
-# parallel (two ROS domains), records both bags, adds FTC-off baselines from the monolithic
+# parallel (two ROS domains; each graph one component container by default, so one graph per
+# core: the fastest arrangement measured, docs/performance.md; --sequential runs them one after
+# the other, --placement is passed to run_graph.sh), records both bags, adds FTC-off baselines from the monolithic
 # simulator (bitwise the same computation as the graph: tests/graph), and writes the report
 # into a new folder ros_ws/runs/<scenario>-<time>/. Installs everything on first use.
 # --foxglove [PORT]: watch both graphs live in Foxglove, LO-FTC on PORT (default 8765) and
@@ -10,11 +13,13 @@
 # a line per graph and 10 % elsewhere.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-scenario="$ROOT/ros_ws/scenarios/paper.yaml"; baselines=1; fox=""
+scenario="$ROOT/ros_ws/scenarios/paper.yaml"; baselines=1; placement=all; sequential=0; fox=
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenario) scenario=${2:-}; shift 2 ;;
     --no-baselines) baselines=0; shift ;;
+    --placement) placement=${2:-}; shift 2 ;;
+    --sequential) sequential=1; shift ;;
     --foxglove) if [[ "${2:-}" =~ ^[0-9]+$ ]]; then fox=$2; shift 2; else fox=8765; shift; fi ;;
     *) echo "compare_paper: unknown argument '$1'" >&2; exit 2 ;;
   esac
@@ -23,28 +28,50 @@ done
 scenario=$(readlink -f "$scenario")
 source "$ROOT/scripts/env.sh" || exit 1
 source "$ROOT/scripts/lib.sh"
+python - "$placement" <<'PY' || exit 2
+import sys
+from imftc_common import topology as T
+try:
+    T.placement(sys.argv[1])
+except T.PlacementError as e:
+    sys.exit(f'compare_paper: {e}')
+PY
+lo_live=(); ekf_live=()
 if [ -n "$fox" ]; then   # both ports free before anything starts
-  python -c "
+  python - "$fox" <<'PY' || exit 2
 import sys
 from imftc_bringup.foxglove_bridge import BridgeConfigError, DEFAULT_HOST, check_port_free
+port = int(sys.argv[1])
 try:
-    [check_port_free(DEFAULT_HOST, p) for p in {$fox, $fox + 1 if $fox else 0}]
+    for p in {port, port + 1 if port else 0}:
+        check_port_free(DEFAULT_HOST, p)
 except BridgeConfigError as e:
-    sys.exit(f'compare_paper: --foxglove: {e}')" || exit 2
+    sys.exit(f'compare_paper: --foxglove: {e}')
+PY
+  lo_live=(--foxglove "$fox"); ekf_live=(--foxglove $(( fox > 0 ? fox + 1 : 0 )))
 fi
 name=$(basename "$scenario" .yaml)
 run="$ROOT/ros_ws/runs/$name-$(date +%Y%m%d-%H%M%S)"; mkdir -p "$run"
 trap 'echo "compare_paper: interrupted, stopping" >&2; imftc_stop_all 6; exit 130' INT TERM
 t0=$SECONDS
 base=${ROS_DOMAIN_ID:-42}
-echo "compare_paper: $name through the node graph, LO-FTC (domain $((base + 1))) and EKF-FTC (domain $((base + 2))) in parallel -> $run" >&2
-for i in 1 2; do
-  obs=$([ $i = 1 ] && echo lo || echo ekf)
-  live=(); [ -n "$fox" ] && live=(--foxglove $(( fox > 0 ? fox + i - 1 : 0 )))
-  imftc_start "graph_$obs" "$run/$obs-ftc.out" env ROS_DOMAIN_ID=$((base + i)) \
-    bash "$ROOT/scripts/run_graph.sh" --scenario "$scenario" --observer $obs --out "$run/$obs-ftc.mcap" "${live[@]}"
-done
+how=$([ $sequential = 1 ] && echo "one after the other" || echo "in parallel")
+echo "compare_paper: $name through the node graph (placement $placement), LO-FTC (domain $((base + 1))) and EKF-FTC (domain $((base + 2))) $how -> $run" >&2
+if [ $sequential = 1 ]; then   # one process group running both graphs in turn
+  imftc_start graph_lo "$run/lo-ftc.out" bash -c '
+    env ROS_DOMAIN_ID=$1 bash "$2" --scenario "$3" --placement "$4" --observer lo --out "$5/lo-ftc.mcap" $7 &&
+    env ROS_DOMAIN_ID=$6 bash "$2" --scenario "$3" --placement "$4" --observer ekf --out "$5/ekf-ftc.mcap" $8 > "$5/ekf-ftc.out" 2>&1' \
+    _ $((base + 1)) "$ROOT/scripts/run_graph.sh" "$scenario" "$placement" "$run" $((base + 2)) "${lo_live[*]}" "${ekf_live[*]}"
+else
+  imftc_start graph_lo "$run/lo-ftc.out" env ROS_DOMAIN_ID=$((base + 1)) \
+    bash "$ROOT/scripts/run_graph.sh" --scenario "$scenario" --observer lo \
+    --placement "$placement" --out "$run/lo-ftc.mcap" "${lo_live[@]}"
+  imftc_start graph_ekf "$run/ekf-ftc.out" env ROS_DOMAIN_ID=$((base + 2)) \
+    bash "$ROOT/scripts/run_graph.sh" --scenario "$scenario" --observer ekf \
+    --placement "$placement" --out "$run/ekf-ftc.mcap" "${ekf_live[@]}"
+fi
 [ -z "$fox" ] || [ "$fox" = 0 ] || echo "compare_paper: live view in Foxglove: LO-FTC ws://127.0.0.1:$fox, EKF-FTC ws://127.0.0.1:$((fox + 1)) (layout: ros_ws/foxglove/imftc_layout.json)" >&2
+gpid=${IMFTC_PIDS[0]}; epid=${IMFTC_PIDS[$([ $sequential = 1 ] && echo 0 || echo 1)]}
 if [ $baselines = 1 ]; then   # FTC-off references, one after the other, beside the graphs
   imftc_start baselines "$run/baselines.out" bash -c "
     python -m imftc_bringup.sim --scenario '$scenario' --observer lo --no-ftc --out '$run/lo-noftc.mcap' --quiet &&
@@ -52,8 +79,8 @@ if [ $baselines = 1 ]; then   # FTC-off references, one after the other, beside 
 fi
 # progress of both graphs until they end (returns at once if one fails)
 python -m imftc_bringup.progress_watch --scenario "$scenario" \
-  --graph LO-FTC "${IMFTC_PIDS[0]}" "$run/lo-ftc.out" "$run/lo-ftc.logs" \
-  --graph EKF-FTC "${IMFTC_PIDS[1]}" "$run/ekf-ftc.out" "$run/ekf-ftc.logs"
+  --graph LO-FTC "$gpid" "$run/lo-ftc.out" "$run/lo-ftc.logs" \
+  --graph EKF-FTC "$epid" "$run/ekf-ftc.out" "$run/ekf-ftc.logs"
 while true; do
   running=0; failed=""
   for i in "${!IMFTC_PIDS[@]}"; do

@@ -73,3 +73,13 @@ def test_terminal_is_one_updating_tqdm_line_with_eta():
     assert '\n' not in text.rstrip('\n')    # carriage returns redraw one line
     assert '\r' in text and '1000/1000' in text and 'steps/s' in text
     assert re.search(r'<\d+:\d+', text)      # tqdm's "elapsed<remaining" ETA field
+
+
+def test_a_bar_closed_later_reports_when_it_was_done():
+    out, clock = io.StringIO(), Clock()
+    p = Progress(100, 'LO-FTC', file=out, clock=clock)
+    clock.t += 4.0
+    p.update_to(100)
+    clock.t += 30.0                         # e.g. waiting for the other graph
+    p.close()
+    assert out.getvalue().splitlines()[-1] == 'LO-FTC: done: 100/100 steps in 4 s (25 steps/s)'

@@ -39,6 +39,7 @@ class Progress:
         self.t0 = clock()
         self.closed = False
         self._first = None       # (time, n) of the first update
+        self._t_end = None       # time the total was reached
         if tty is None:
             isatty = getattr(self.file, 'isatty', None)
             tty = bool(isatty and isatty())
@@ -57,13 +58,16 @@ class Progress:
     def __exit__(self, *exc):
         self.close()
 
+    def _now(self) -> float:
+        return self._t_end if self._t_end is not None else self.clock()
+
     def rate(self) -> float:
         """Units per second since the first update (start-up before it is not the rate)."""
         if self._first is not None and self.n > self._first[1]:
-            dt = self.clock() - self._first[0]
+            dt = self._now() - self._first[0]
             if dt > 0:
                 return (self.n - self._first[1]) / dt
-        dt = self.clock() - self.t0
+        dt = self._now() - self.t0
         return self.n / dt if dt > 0 else 0.0
 
     def eta(self) -> float:
@@ -77,6 +81,8 @@ class Progress:
             return
         if self._first is None:
             self._first = (self.clock(), n)
+        if n == self.total:
+            self._t_end = self.clock()     # a bar closed later still says when it was done
         if self._bar is not None:
             self._bar.update(n - self.n)
             self.n = n
@@ -105,7 +111,7 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             return
-        dt = self.clock() - self.t0
+        dt = self._now() - self.t0
         what = 'done' if self.n >= self.total else f'stopped at {100 * self.n / self.total:.0f}%'
         self._line(f'{what}: {self.n}/{self.total} {self.unit} in {_clock_text(dt)} '
                    f'({self.rate():.0f} {self.unit}/s)')

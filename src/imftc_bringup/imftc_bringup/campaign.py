@@ -495,24 +495,24 @@ def main(argv=None) -> int:
     except SpecError as e:
         print(f'campaign: {e}', file=sys.stderr)
         return 2
-    tty = sys.stderr.isatty()
-    state = {'last': -1}
+    from imftc_common.progress import Progress
+    bar = {}
 
     def progress(done, total, failed, eta):
-        pct = int(100 * done / max(total, 1))
-        eta_s = '' if eta is None else f', ETA {int(eta) // 60}:{int(eta) % 60:02d}'
-        line = f'campaign {spec.name}: {done}/{total} runs done, {failed} failed{eta_s}'
-        if tty:
-            print('\r' + line, end='\n' if done == total else '', file=sys.stderr, flush=True)
-        elif pct // 10 != state['last'] // 10 or done == total:
-            state['last'] = pct
-            print(line, file=sys.stderr, flush=True)
+        # the shared display: one updating line on a terminal, a line per 10 % elsewhere
+        if 'p' not in bar:
+            bar['p'] = Progress(total, f'campaign {spec.name}', unit='runs')
+        bar['p'].note = f'{failed} failed'
+        bar['p'].update_to(done)
     t0 = time.monotonic()
     try:
         table = run_campaign(spec, a.out, a.workers, a.scheduler, a.keep_bags, progress)
     except SpecError as e:
         print(f'campaign: {e}', file=sys.stderr)
         return 2
+    finally:
+        if 'p' in bar:
+            bar['p'].close()
     status = table.column('status').to_pylist() if table.num_rows else []
     print(f'campaign {spec.name}: {table.num_rows} runs ({status.count("ok")} ok) in '
           f'{time.monotonic() - t0:.0f} s -> {pathlib.Path(a.out) / "results.parquet"}',

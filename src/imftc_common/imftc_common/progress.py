@@ -39,6 +39,8 @@ class Progress:
         self.t0 = clock()
         self.closed = False
         self._first = None       # (time, n) of the first update
+        self.note = ''           # shown after the counts (e.g. '2 failed')
+        self._shown_note = ''
         self._t_end = None       # time the total was reached
         if tty is None:
             isatty = getattr(self.file, 'isatty', None)
@@ -84,6 +86,9 @@ class Progress:
         if n == self.total:
             self._t_end = self.clock()     # a bar closed later still says when it was done
         if self._bar is not None:
+            if self.note != self._shown_note:
+                self._bar.set_postfix_str(self.note, refresh=False)
+                self._shown_note = self.note
             self._bar.update(n - self.n)
             self.n = n
             return
@@ -94,8 +99,9 @@ class Progress:
                 self._next_mark += 1
             eta = self.eta()
             eta_text = _clock_text(eta) if eta != float('inf') else '?'
+            note = f', {self.note}' if self.note else ''
             self._line(f'{100 * frac:3.0f}% ({n}/{self.total} {self.unit}), '
-                       f'{self.rate():.0f} {self.unit}/s, ETA {eta_text}')
+                       f'{self.rate():.0f} {self.unit}/s, ETA {eta_text}{note}')
 
     def update(self, dn: int = 1) -> None:
         self.update_to(self.n + dn)
@@ -113,5 +119,6 @@ class Progress:
             return
         dt = self._now() - self.t0
         what = 'done' if self.n >= self.total else f'stopped at {100 * self.n / self.total:.0f}%'
+        note = f', {self.note}' if self.note else ''
         self._line(f'{what}: {self.n}/{self.total} {self.unit} in {_clock_text(dt)} '
-                   f'({self.rate():.0f} {self.unit}/s)')
+                   f'({self.rate():.0f} {self.unit}/s){note}')

@@ -83,3 +83,15 @@ def test_a_bar_closed_later_reports_when_it_was_done():
     clock.t += 30.0                         # e.g. waiting for the other graph
     p.close()
     assert out.getvalue().splitlines()[-1] == 'LO-FTC: done: 100/100 steps in 4 s (25 steps/s)'
+
+
+def test_other_output_goes_between_the_progress_lines():
+    for tty in (False, True):
+        out = io.StringIO()
+        p = Progress(10, 'run_graph', file=out, tty=tty)
+        p.update_to(5)
+        p.write('run_graph: live view in Foxglove: ws://127.0.0.1:8765')
+        p.update_to(10)
+        p.close()
+        lines = [ln.split('\r')[-1] for ln in out.getvalue().splitlines()]
+        assert 'run_graph: live view in Foxglove: ws://127.0.0.1:8765' in lines, (tty, lines)

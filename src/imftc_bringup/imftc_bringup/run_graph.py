@@ -245,8 +245,12 @@ class LogWatch:
                 m = None
             if m:
                 self.url = m.group(1)
-                print(f'run_graph: live view in Foxglove: {self.url} (layout: '
-                      'ros_ws/foxglove/imftc_layout.json)', file=sys.stderr, flush=True)
+                line = (f'run_graph: live view in Foxglove: {self.url} (layout: '
+                        'ros_ws/foxglove/imftc_layout.json)')
+                if self.progress is not None:
+                    self.progress.write(line)
+                else:
+                    print(line, file=sys.stderr, flush=True)
 
 
 def stop_all(groups, grace: float = 5.0) -> None:

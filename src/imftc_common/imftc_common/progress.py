@@ -106,6 +106,13 @@ class Progress:
     def update(self, dn: int = 1) -> None:
         self.update_to(self.n + dn)
 
+    def write(self, text: str) -> None:
+        """Print a line of other output without breaking the updating line."""
+        if self._bar is not None:
+            self._bar.write(text, file=self.file)
+        else:
+            print(text, file=self.file, flush=True)
+
     def _line(self, text: str) -> None:
         print(f'{self.desc}: {text}', file=self.file, flush=True)
 

@@ -126,12 +126,13 @@ def parse(argv):
     except ScenarioError as e:
         raise Usage(str(e)) from None
     a.n_steps, a.Ts = scn.run.n_steps, scn.run.Ts
+    given = a.realtime
     try:
-        a.realtime = float(a.realtime)
+        a.realtime = float(given)
     except ValueError:
         a.realtime = -1.0
     if not (math.isfinite(a.realtime) and a.realtime >= 0):
-        raise Usage(f"--realtime needs a number >= 0, got '{argv[argv.index('--realtime') + 1]}'")
+        raise Usage(f"--realtime needs a number >= 0, got '{given}'")
     try:
         a.groups = T.placement(a.placement)
     except T.PlacementError as e:

@@ -143,3 +143,16 @@ def test_a_scheduler_that_does_not_answer_is_named(tmp_path):
     assert r.returncode == 2, r.stderr
     assert f'tcp://127.0.0.1:{port}' in r.stderr and 'no Dask scheduler' in r.stderr
     assert not (tmp_path / 'o' / 'runs').exists() or not list((tmp_path / 'o' / 'runs').iterdir())
+
+
+def test_random_sampling_draws_distinct_conditions_reproducibly(tmp_path):
+    text = ('campaign: {base: BASE, sampling: random, samples: 12, seed: 5}\n'
+            'axes:\n  - {key: scenario.seed, values: [1, 2, 3, 4]}\n'
+            '  - {key: parameter_change.Rs_factor, values: [0.7, 1.0, 1.5, 2.0]}\n')
+    spec = K.Spec(spec_file(tmp_path, text))
+    pts = [tuple(p) for p in spec.points]
+    assert len(set(pts)) == 12                        # of the 16 conditions, none twice
+    assert pts == [tuple(p) for p in K.Spec(spec_file(tmp_path, text)).points]
+    too_many = text.replace('samples: 12', 'samples: 17')
+    with pytest.raises(K.SpecError, match='17 distinct conditions asked, the axes have 16'):
+        K.Spec(spec_file(tmp_path, too_many))

@@ -12,7 +12,8 @@ reference of the fault-induced deviation RMS(omega - omega_twin) after onset.
       name: robustness
       base: ../scenarios/paper.yaml        # relative to the spec file
       sampling: grid                        # grid (cartesian product) | random
-      samples: 64                           # random: number of points
+      samples: 64                           # random: number of points (distinct ones when
+                                            # every axis has values: drawn from the grid)
       seed: 1                               # random: the sampler's seed
       observers: [lo, ekf]
       ftc: [true, false]
@@ -228,6 +229,22 @@ class Spec:
         if self.sampling == 'grid':
             return [list(p) for p in itertools.product(*[a['values'] for a in self.axes])]
         rng = np.random.default_rng(self.seed)
+        if all('values' in a for a in self.axes):
+            # discrete axes: distinct conditions (a repeated one would count twice in the
+            # report's shares and narrow their confidence intervals for nothing)
+            sizes = [len(a['values']) for a in self.axes]
+            n = math.prod(sizes)
+            if self.samples > n:
+                raise ValueError(f'campaign.samples: {self.samples} distinct conditions asked, '
+                                 f'the axes have {n}')
+            pts = []
+            for flat in sorted(rng.choice(n, size=self.samples, replace=False).tolist()):
+                pt = []
+                for a, size in zip(reversed(self.axes), reversed(sizes)):
+                    flat, j = divmod(flat, size)
+                    pt.append(copy.deepcopy(a['values'][j]))
+                pts.append(pt[::-1])
+            return pts
         pts = []
         for _ in range(self.samples):
             pt = []

@@ -73,8 +73,9 @@ def failures(row):
         kinds.append(row['status'])
     if row.get('false_alarm'):
         kinds.append('false alarm')
+    # report.py leaves the delay unset after a false alarm: that run is not also a miss
     if not row['twin'] and row.get('fault_time') is not None and row['status'] == 'ok' \
-            and row.get('detection_delay') is None:
+            and row.get('detection_delay') is None and not row.get('false_alarm'):
         kinds.append('missed detection')
     return kinds
 

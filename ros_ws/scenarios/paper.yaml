@@ -34,8 +34,19 @@ faults:
 observers:
   # Proportional path of the LO speed law low-passed at tau_p = 1 ms (docstring of LOParams):
   # its noise then follows the noise density, not the sampling, so halving Ts keeps it.
-  lo: {tau_p: 1.0e-3}
+  # gamma_r: resistance-factor adaptation (Rs = Rr x kappa, Kubota et al. 1993; LOParams,
+  # base.resistance_step, docs/ftc.md): 15 1/s. Without it Rs = Rr x 1.5-2 loses 10-50 % of
+  # the true flux at standstill and through zero speed (issue 8).
+  lo: {tau_p: 1.0e-3, gamma_r: 15.0}
   ekf:
+    gamma_r: 15.0
+    # Cold start at standstill with no flux: both are KNOWN (speed 0.1 rad/s, flux 1 mWb std).
+    # The default p0 (flux 1 Wb, speed 32 rad/s std) let a resistance mismatch during the flux
+    # build-up be read as speed: 90 rad/s estimate spike at Rs = Rr x 2 (issue 8).
+    p0: [1.0e-2, 1.0e-2, 1.0e-6, 1.0e-6, 1.0e-2]
+    # No speed correction below 0.2 Wb (a quarter of phi_ref): speed is unobservable at zero
+    # flux (EKFParams.phi_min).
+    phi_min: 0.2
     # Speed random walk sized to the scenario's mechanics (ramps of 40 rad/s^2 on the vehicle
     # load): q_omega = 2e-3 (0.045 rad/s per step = 5x the ramp acceleration) instead of the
     # bare-rotor default 5e-2. With 5e-2 the EKF's flux/speed loop is so wide at the 9.5/10.5 Hz
@@ -58,3 +69,10 @@ ftc:
   # measurement correction carries the fault and not the observer's own model error (LO diverged).
   q: 1.0e-6
   r: 1.0
+  # Resistance factor of the FTC's current model, adapted before detection (FTCParams.gamma_r):
+  # Rs = Rr x 0.7-2 then leaves the residual below 0.25 A through zero speed (x2 nominal
+  # model: ~1 A at standstill, false alarm).
+  gamma_r: 100.0
+  # Detection armed 0.2 s after the flux reference has settled (FTCParams.arm_delay): the
+  # observers' cold-start convergence at standstill is not a fault.
+  arm_delay: 0.2

@@ -6,7 +6,7 @@ zoom around the fault at t = 12 s).  This module reads any number of MCAP bags w
 graph's recorder or by the monolithic simulator (identical format, imftc_common.contract) and
 turns that comparison into numbers and overlaid figures:
 
-    report.sh BAG... --out DIR [--fault-time T] [--labels L...] [--threshold A]
+    report.sh BAG... --out DIR [--fault-time T] [--labels L...] [--threshold A] [--twins BAG...]
 
 writes ``DIR/report.md`` (metrics tables + a generated comparison paragraph),
 ``DIR/metrics.csv``, ``DIR/metrics.json`` and ``fig_speed.png``, ``fig_flux.png``,
@@ -42,8 +42,21 @@ Metric definitions (all RMS values are sqrt(mean(e^2)) over the samples of the w
   max(1 % |omega_ref|, 0.5 rad/s) up to T_rec_end; 0 if it never leaves the band; None ("not
   recovered") if the last sample of the window is outside the band.
 * ``max_track_err_post``: max |omega_ref - omega| over [T_f, t_end] [rad/s].
-* ``diverged_at``: first t where a state or estimate is non-finite, |omega_hat - omega| >
-  max(0.5 max|omega_ref|, 50) rad/s or |phi_hat| > 5 max(phi_ref); None if never.
+* ``diverged_est_at``: first t where an estimate is non-finite, |omega_hat - omega| >
+  max(0.5 max|omega_ref|, 50) rad/s or |phi_hat| > 5 max(phi_ref); ``diverged_true_at``: first t
+  where a TRUE state is non-finite, |omega_ref - omega| exceeds the same speed bound, or (after
+  t0 + T_SETTLE, where phi_ref >= half its maximum) the true |phi_r| leaves [0.5, 2] x phi_ref;
+  ``diverged_at``: the earlier of the two; None if never. Judging only the estimates missed an
+  EKF run whose true flux swung between 0.3 and 3.6 x its reference (issue 8).
+* ``flux_true_dev_max``: max |phi/phi_ref - 1| of the true flux over the same samples.
+* ``recovered`` (a fault present): not diverged, ``recovery_time`` not None, and over the last
+  0.5 s of the recovery window the true flux within 10 % of phi_ref and |omega_hat - omega| <
+  max(2 % |omega_ref|, 1 rad/s): true states and estimates both.
+* ``fault_dev_rmse`` / ``fault_dev_max``: RMS / max of omega - omega_twin over [T_f, t_end]
+  [rad/s], omega_twin the true speed of a fault-free twin run with the same seed (``--twins``;
+  results.py runs the twins itself): the part of the speed error the fault causes. On ramps and
+  parameter steps the plain tracking RMSE is dominated by errors that do not depend on the
+  fault. None without a twin.
 
 Fault onset T_f (when ``--fault-time`` is not given), :func:`fault_onset`: the first sample with
 a nonzero dynamics fault f_s1/f_s2 (noise-free); else the first sample where the sensor error
@@ -75,6 +88,8 @@ T_SETTLE = 0.5          # s after the first sample: end of the flux build-up (se
 RECON_SKIP = 0.2        # s after T_f before the reconstruction error is measured
 ONSET_K_SIGMA = 8.0     # fault onset: |e| above this many noise sigmas
 TIE_REL = 0.02          # observer comparison: values within 2 % of each other are a tie
+FLUX_BAND = (0.5, 2.0)  # true |phi_r| / phi_ref outside this: the drive is lost (diverged)
+RECOVER_TAIL = 0.5      # s: the last part of the recovery window, where 'recovered' is judged
 ZOOM_BEFORE, ZOOM_AFTER = 0.2, 0.6   # zoom window [T_f - 0.2, T_f + 0.6] (11.8-12.6 s)
 
 NEEDED = (C.MOTOR_STATE, C.CURRENT_MEASURED, C.FAULT_TRUTH, C.ESTIMATE, C.VOLTAGE, C.FTC,
@@ -242,8 +257,20 @@ def load_run(path, label=None):
     def v(topic, field):
         return dec[topic.name][1][field][pick[topic.name]]
 
+    # observer name(s) from the estimate's frame_id, in order of appearance
+    E = C.ESTIMATE
+    fr, names = dec[E.name][2][pick[E.name]], dec[E.name][3]
+    change = np.flatnonzero(np.diff(fr)) + 1
+    seq = [names[fr[0]]] + [names[fr[i]] for i in change]
+    return assemble_run(v, stamps / C.NS_PER_S, '->'.join(seq), path, label, notes)
+
+
+def assemble_run(v, t, observer, path='<memory>', label=None, notes=()):
+    """The run dict of :func:`load_run` from ``v(topic, field) -> array`` (one value per step
+    ``t``): used on a decoded bag and on the simulator's in-memory values
+    (:func:`run_from_values`), so both give the same keys and definitions."""
     S, M, FT, E, V, F, R, L, EV = NEEDED
-    run = {'t': stamps / C.NS_PER_S}
+    run = {'t': np.asarray(t, float)}
     run['omega'] = v(S, 'omega')
     run['omega_hat'] = v(E, 'omega')
     run['omega_ref'] = v(R, 'omega_ref')
@@ -271,11 +298,6 @@ def load_run(path, label=None):
     run['torque_e'] = v(S, 'torque_e')
     run['Rs'] = v(S, 'Rs')
     run['Rr'] = v(S, 'Rr')
-    # observer name(s) from the estimate's frame_id, in order of appearance
-    fr, names = dec[E.name][2][pick[E.name]], dec[E.name][3]
-    change = np.flatnonzero(np.diff(fr)) + 1
-    seq = [names[fr[0]]] + [names[fr[i]] for i in change]
-    observer = '->'.join(seq)
     dyn = bool(np.any(run['f_s1'] != 0) or np.any(run['f_s2'] != 0))
     fault_class = 'dynamics' if dyn else 'sensor'
     det = run['detected'] > 0.5
@@ -293,8 +315,22 @@ def load_run(path, label=None):
         label = os.path.splitext(os.path.basename(path))[0]
     Ts = float(np.median(np.diff(run['t'])))
     run['meta'] = dict(path=path, label=label, observer=observer, ftc=ftc,
-                       fault_class=fault_class, Ts=Ts, notes=notes)
+                       fault_class=fault_class, Ts=Ts, notes=list(notes))
     return run
+
+
+def run_from_values(values, observer, label=None):
+    """Run dict from the simulator's per-step values without a bag: ``values`` maps a topic
+    name to a list (one entry per step) of its field tuples (contract order), '/clock' excepted
+    (the time is ``k Ts``, given as ``values['t']``)."""
+    cols = {}
+
+    def v(topic, field):
+        key = topic.name
+        if key not in cols:
+            cols[key] = np.asarray(values[key], float).reshape(len(values['t']), -1)
+        return cols[key][:, topic.fields.index(field)]
+    return assemble_run(v, values['t'], observer, '<memory>', label)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -327,19 +363,77 @@ def _rms(e):
         return float(np.sqrt(np.mean(np.square(e))))
 
 
-def divergence_time(run):
-    """First t where the run has left physical bounds (module docstring); None if never."""
+def divergence_times(run, t_settle=T_SETTLE):
+    """{'est': t, 'true': t}: first time the ESTIMATES, resp. the TRUE states, leave physical
+    bounds (module docstring); None if never.
+
+    Estimates: non-finite, |omega_hat - omega| > max(0.5 max|omega_ref|, 50) rad/s or
+    |phi_hat| > 5 max(phi_ref). True states (an observer that agrees with a plant gone wrong
+    is not a healthy drive): non-finite, |omega_ref - omega| above the same speed bound, or,
+    from t0 + t_settle on, |phi| outside [FLUX_BAND] x phi_ref wherever phi_ref is at least half
+    its maximum (the flux is regulated to phi_ref, so a factor 2 either way is a lost drive).
+    """
+    out = {}
+    t = run['t']
     with np.errstate(all='ignore'):
-        ref_max = float(np.nanmax(np.abs(run['omega_ref']))) if len(run['t']) else 0.0
+        ref_max = float(np.nanmax(np.abs(run['omega_ref']))) if len(t) else 0.0
         phi_max = float(np.nanmax(np.abs(run['phi_ref'])))
-        bad = ~np.isfinite(run['omega']) | ~np.isfinite(run['omega_hat'])
-        for k in ('phi', 'phi_hat', 'i_s_alpha', 'i_s_beta', 'i_hat_alpha', 'i_hat_beta'):
+        w_bound = max(0.5 * ref_max, 50.0)
+        bad = ~np.isfinite(run['omega_hat'])
+        for k in ('phi_hat', 'i_hat_alpha', 'i_hat_beta'):
             bad |= ~np.isfinite(run[k])
-        bad |= np.abs(run['omega_hat'] - run['omega']) > max(0.5 * ref_max, 50.0)
+        bad |= np.abs(run['omega_hat'] - run['omega']) > w_bound
         bad |= run['phi_hat'] > 5.0 * max(phi_max, 0.1)
-    if not bad.any():
+        bad |= ~np.isfinite(run['omega']) | ~np.isfinite(run['phi'])
+        out['est'] = bad
+        bad = ~np.isfinite(run['omega']) | ~np.isfinite(run['phi'])
+        for k in ('i_s_alpha', 'i_s_beta'):
+            bad |= ~np.isfinite(run[k])
+        bad |= np.abs(run['omega_ref'] - run['omega']) > w_bound
+        regulated = (t >= t[0] + t_settle) & (run['phi_ref'] >= 0.5 * phi_max) & (phi_max > 0)
+        ratio = run['phi'] / np.where(regulated, run['phi_ref'], 1.0)
+        bad |= regulated & ~((ratio >= FLUX_BAND[0]) & (ratio <= FLUX_BAND[1]))
+        out['true'] = bad
+    return {k: (float(t[int(np.argmax(b))]) if b.any() else None) for k, b in out.items()}
+
+
+def divergence_time(run):
+    """First t where the estimates or the true states leave physical bounds; None if never."""
+    ts = [x for x in divergence_times(run).values() if x is not None]
+    return min(ts) if ts else None
+
+
+def fault_deviation(run, twin, fault_time):
+    """(RMS, max) of omega - omega_twin over [T_f, end] [rad/s]: the speed deviation the fault
+    causes, against a fault-free twin run with the same seed (same noise, same reference, same
+    parameter changes), so errors that do not depend on the fault (ramps, Rs/Rr steps) cancel.
+    (None, None) without a twin or a fault; NaN if either run is not finite there."""
+    if twin is None or fault_time is None:
+        return None, None
+    n = min(len(run['t']), len(twin['t']))
+    if not np.allclose(run['t'][:n], twin['t'][:n], rtol=0, atol=1e-9):
+        raise ReportError(f'{twin["meta"]["label"]}: the twin run has other sample times')
+    post = run['t'][:n] >= fault_time
+    if not post.any():
+        return None, None
+    with np.errstate(all='ignore'):
+        d = (run['omega'][:n] - twin['omega'][:n])[post]
+        if not np.all(np.isfinite(d)):
+            return math.nan, math.nan
+        return _rms(d), float(np.max(np.abs(d)))
+
+
+def flux_true_dev(run, t_settle=T_SETTLE):
+    """max |phi/phi_ref - 1| of the TRUE rotor flux from t0 + t_settle on (where phi_ref is at
+    least half its maximum); None if there is no such sample."""
+    t = run['t']
+    phi_max = float(np.nanmax(np.abs(run['phi_ref'])))
+    m = (t >= t[0] + t_settle) & (run['phi_ref'] >= 0.5 * phi_max) & (phi_max > 0)
+    if not m.any():
         return None
-    return float(run['t'][int(np.argmax(bad))])
+    with np.errstate(all='ignore'):
+        d = np.abs(run['phi'][m] / run['phi_ref'][m] - 1.0)
+        return float(np.max(d)) if np.all(np.isfinite(d)) else math.nan
 
 
 def windows(run, fault_time, t_settle=T_SETTLE):
@@ -357,8 +451,9 @@ def windows(run, fault_time, t_settle=T_SETTLE):
     return {'pre': pre, 'post': post, 'param': param}
 
 
-def compute_metrics(run, fault_time, t_settle=T_SETTLE):
-    """Flat dict of the metrics of one run (definitions in the module docstring)."""
+def compute_metrics(run, fault_time, t_settle=T_SETTLE, twin=None):
+    """Flat dict of the metrics of one run (definitions in the module docstring); ``twin``: the
+    fault-free run with the same seed (:func:`fault_deviation`), optional."""
     t = run['t']
     meta = run['meta']
     m = dict(label=meta['label'], observer=meta['observer'], ftc=meta['ftc'],
@@ -434,8 +529,36 @@ def compute_metrics(run, fault_time, t_settle=T_SETTLE):
             elif not out[-1]:
                 last = int(np.flatnonzero(out)[-1])
                 m['recovery_time'] = float(tw[last + 1] - fault_time)
-    m['diverged_at'] = divergence_time(run)
+    dv = divergence_times(run, t_settle)
+    m['diverged_est_at'], m['diverged_true_at'] = dv['est'], dv['true']
+    ts = [x for x in dv.values() if x is not None]
+    m['diverged_at'] = min(ts) if ts else None
+    m['flux_true_dev_max'] = flux_true_dev(run, t_settle)
+    m['recovered'] = None
+    if fault_time is not None and w['post'].any():
+        m['recovered'] = _recovered(run, m, fault_time, t_settle)
+    m['fault_dev_rmse'], m['fault_dev_max'] = fault_deviation(run, twin, fault_time)
     return m
+
+
+def _recovered(run, m, fault_time, t_settle):
+    """'Recovered' on the true states AND the estimates: not diverged, the true speed back in
+    its band (recovery_time), and over the last RECOVER_TAIL of the recovery window the true flux
+    within 10 % of phi_ref and |omega_hat - omega| below max(2 % |omega_ref|, 1 rad/s)."""
+    if m['diverged_at'] is not None or m['recovery_time'] is None:
+        return False
+    t = run['t']
+    w = windows(run, fault_time, t_settle)
+    chg = np.flatnonzero(w['param'] & (t >= fault_time))
+    t_end = t[chg[0]] if len(chg) else t[-1] + 1.0
+    tail = (t >= max(fault_time, t_end - RECOVER_TAIL)) & (t < t_end)
+    if not tail.any():
+        return False
+    with np.errstate(all='ignore'):
+        flux_ok = np.all(np.abs(run['phi'][tail] / run['phi_ref'][tail] - 1.0) < 0.1)
+        est_ok = np.all(np.abs(run['omega_hat'][tail] - run['omega'][tail])
+                        < np.maximum(0.02 * np.abs(run['omega_ref'][tail]), 1.0))
+    return bool(flux_ok and est_ok)
 
 
 # (key, short name, unit) of the metrics that are compared (lower is better)
@@ -620,7 +743,13 @@ TABLES = (
     ('Fault detection and reconstruction', (
         ('fault_time', 'T_f [s]'), ('detection_delay', 'detection delay [s]'),
         ('false_alarm', 'false alarm'), ('false_alarm_time', 'false alarm at [s]'),
-        ('recon_rel_error', 'reconstruction error [-]'), ('diverged_at', 'diverged at [s]'))),
+        ('recon_rel_error', 'reconstruction error [-]'),
+        ('fault_dev_rmse', 'fault-induced deviation RMS [rad/s]'),
+        ('recovered', 'recovered (true + est.)'))),
+    ('Divergence (estimates and true states)', (
+        ('diverged_est_at', 'estimates diverged at [s]'),
+        ('diverged_true_at', 'true states diverged at [s]'),
+        ('flux_true_dev_max', 'max |phi/phi_ref - 1| [-]'))),
 )
 
 
@@ -632,7 +761,7 @@ def _cell(m, key):
         return 'none' if m.get('fault_time') is not None else 'n/a'
     if key == 'recovery_time' and v is None and m.get('max_track_err_post') is not None:
         return 'not recovered'
-    if key == 'diverged_at' and v is None:
+    if key in ('diverged_at', 'diverged_est_at', 'diverged_true_at') and v is None:
         return 'no'
     if key == 'detection_delay' and v is not None:
         return f'{v * 1e3:.1f} ms'
@@ -1012,10 +1141,15 @@ def _threshold_from_scenario(path):
         raise ReportError(f'{path}: cannot read the FTC threshold ({e})') from None
 
 
-def run_report(bags, out_dir, fault_time=None, labels=None, threshold=None, log=None):
-    """Load, measure, compare, plot and write; returns (runs, metrics, comparison)."""
+def run_report(bags, out_dir, fault_time=None, labels=None, threshold=None, log=None,
+               twins=None):
+    """Load, measure, compare, plot and write; returns (runs, metrics, comparison).
+    ``twins``: fault-free twin bags, one per bag or one for all (fault_deviation)."""
     if labels is not None and len(labels) != len(bags):
         raise ReportError(f'--labels: {len(labels)} labels for {len(bags)} bags')
+    if twins and len(twins) not in (1, len(bags)):
+        raise ReportError(f'--twins: {len(twins)} twins for {len(bags)} bags (give 1 or '
+                          f'{len(bags)})')
     runs = []
     for i, b in enumerate(bags):
         t0 = time.perf_counter()
@@ -1032,7 +1166,10 @@ def run_report(bags, out_dir, fault_time=None, labels=None, threshold=None, log=
         else:
             seen[lab] = 1
     fts = [fault_time if fault_time is not None else fault_onset(r) for r in runs]
-    metrics = [compute_metrics(r, ft) for r, ft in zip(runs, fts)]
+    twin_runs = [load_run(b) for b in twins] if twins else [None]
+    if len(twin_runs) == 1:
+        twin_runs = twin_runs * len(runs)
+    metrics = [compute_metrics(r, ft, twin=tw) for r, ft, tw in zip(runs, fts, twin_runs)]
     for r, m in zip(runs, metrics):
         r['meta']['diverged_at'] = m['diverged_at']
     comparison = compare(metrics)
@@ -1054,6 +1191,9 @@ def main(argv=None) -> int:
     ap.add_argument('--threshold', type=float, default=None,
                     help='residual threshold to draw [A] (default: from --scenario, if given)')
     ap.add_argument('--scenario', default=None, help='scenario YAML (for the threshold)')
+    ap.add_argument('--twins', nargs='+', default=None, metavar='BAG',
+                    help='fault-free twin run(s), same seed: one per bag or one for all '
+                         '(fault-induced deviation RMS(omega - omega_twin))')
     ap.add_argument('--quiet', action='store_true')
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
@@ -1064,7 +1204,8 @@ def main(argv=None) -> int:
         thr = a.threshold
         if thr is None and a.scenario:
             thr = _threshold_from_scenario(a.scenario)
-        _runs, metrics, comparison = run_report(a.bags, a.out, a.fault_time, a.labels, thr, log)
+        _runs, metrics, comparison = run_report(a.bags, a.out, a.fault_time, a.labels, thr, log,
+                                                a.twins)
     except ReportError as e:
         print(f'report: {e}', file=sys.stderr)
         return 2

@@ -47,8 +47,9 @@ class Encoders:
 
 
 def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, progress=None,
-             n_steps=None):
-    """Run the closed loop. `sink(k, payloads)` receives the encoded step (None: no encoding).
+             n_steps=None, tap=None):
+    """Run the closed loop. `sink(k, payloads)` receives the encoded step (None: no encoding);
+    `tap(k, values)` the same step unencoded (topic name -> field values, '/clock' excepted).
 
     Returns the number of steps run (N+1 samples, k = 0..N).
     """
@@ -66,12 +67,16 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
         meas, truth = inj.step(k, state)
         est = obs.step(meas, volt, ftc)
         volt, ftc = ctl.step(est, meas, ref)
-        if enc is not None:
-            sink(k, enc.encode_step(k * Ts_ns, {
+        if enc is not None or tap is not None:
+            values = {
                 C.CLOCK.name: (), C.MOTOR_STATE.name: state, C.CURRENT_MEASURED.name: meas,
                 C.FAULT_TRUTH.name: truth, C.ESTIMATE.name: est, C.VOLTAGE.name: volt,
                 C.FTC.name: ftc, C.REFERENCE.name: ref, C.LOAD_TORQUE.name: load_,
-                C.EV_STATE.name: ev}))
+                C.EV_STATE.name: ev}
+            if enc is not None:
+                sink(k, enc.encode_step(k * Ts_ns, values))
+            if tap is not None:
+                tap(k, values)
         if k < N:
             plant.advance(k, volt[0], volt[1], load_[0])
         if progress is not None and (k & 1023) == 0:

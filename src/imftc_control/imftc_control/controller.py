@@ -22,11 +22,15 @@ class DriveController:
         self.iolc = IOLC(motor, Ts, iolc)
         self.ftc = FaultTolerance(ftc, Ts, motor.coefficients())
         self.u_max = iolc.Vdc / math.sqrt(3.0)
+        self._arm_steps = int(round(ftc.arm_delay / Ts))
+        self._settled = 0            # steps with a constant, non-zero flux reference
 
     def step(self, x_hat, i_pred, y, ref):
         """x_hat: 5 estimated states at t_k; i_pred: the observer's a-priori current (recorded,
         not used: see FaultTolerance); y: raw measured current."""
-        ftc = self.ftc.step(y[0], y[1], x_hat)
+        # ref = (omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref)
+        self._settled = self._settled + 1 if (ref[4] == 0.0 and ref[3] > 0.0) else 0
+        ftc = self.ftc.step(y[0], y[1], x_hat, self._settled > self._arm_steps)
         u_a, u_b = self.iolc.step(x_hat, ref)
         u_a, u_b, _ = limit_voltage(u_a + ftc.u_ad[0], u_b + ftc.u_ad[1], self.u_max)
         ftc.hold(x_hat, u_a, u_b)

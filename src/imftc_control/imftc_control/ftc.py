@@ -54,6 +54,19 @@ class FTCParams:
     phasor: bool = False
     q: float = 1.0e-3                   # exosystem process noise (per state, per step)
     r: float = 1.0                      # fault-measurement noise (relative)
+    # Resistance factor of the current model (1/s, 0: off = nominal Rs, Rr): before detection
+    # the model's Rs = Rr x kappa follows the plant by a normalised output-error gradient
+    # (FaultTolerance._adapt_kappa), so a resistance mismatch does not become a residual
+    # (issue 8: Rs = Rr x 1.5 through zero speed fired the 0.3 A threshold, x2 gave ~1 A at
+    # standstill). Frozen at detection: from then on the residual holds the fault.
+    gamma_r: float = 0.0
+    # Detection is armed once the flux reference has been constant and non-zero for arm_delay
+    # seconds (DriveController): during the magnetisation at standstill the observers converge
+    # from a cold start and with a resistance mismatch their flux/speed (hence the current
+    # model) is off by more than the threshold for ~0.2 s (LO, Rs = Rr x 0.7: 0.4 A at 0.1-0.3 s
+    # with the flux 8 % low), a false alarm that then latches the FTC onto a fault that does
+    # not exist. The residual, its record and the kappa adaptation run regardless.
+    arm_delay: float = 0.0
     # Bandwidth rule for q/r (the gain only depends on the ratio): the estimator must pass the
     # fault tones and NOT the stator fundamental, where the observer's own model error lives.
     # The current model is driven by the observer's flux/speed; an observer that "explains" a
@@ -84,6 +97,10 @@ class FTCParams:
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'{prefix}.{key}: must be > 0, got {v!r}')
+        if not (math.isfinite(self.arm_delay) and self.arm_delay >= 0):
+            raise ValueError(f'{prefix}.arm_delay: must be >= 0 s, got {self.arm_delay!r}')
+        if not (math.isfinite(self.gamma_r) and self.gamma_r >= 0):
+            raise ValueError(f'{prefix}.gamma_r: must be >= 0 (0: off), got {self.gamma_r!r}')
 
 
 def exosystem(freqs_hz, include_dc: bool, Ts: float):
@@ -233,15 +250,24 @@ class FaultTolerance:
         self.Ts = Ts
         self.c = coeffs
         self.g = coeffs.g
-        # exact ZOH discretisation of di/dt = a1 i + w (w held): i+ = Ad i + Bd w
-        self.Ad = math.exp(coeffs.a1 * Ts)
-        self.Bd = (self.Ad - 1.0) / coeffs.a1
+        self._set_kappa(1.0)
         self.estimator = (PhasorFaultEstimator(params, Ts) if params.phasor
                           else HarmonicFaultEstimator(params, Ts))
         self.reset()
 
+    def _set_kappa(self, kappa: float) -> None:
+        """Model resistances Rs, Rr = kappa x nominal: a1, a2 scale with kappa; exact ZOH
+        discretisation of di/dt = a1 i + w (w held): i+ = Ad i + Bd w."""
+        a1 = self.c.a1 * kappa
+        self.kappa = kappa
+        self._a2 = self.c.a2 * kappa
+        self.Ad = math.exp(a1 * self.Ts)
+        self.Bd = (self.Ad - 1.0) / a1
+
     def reset(self) -> None:
         self.estimator.reset()
+        self._set_kappa(1.0)
+        self._sens = (0.0, 0.0)      # d i_model / d kappa (A per unit kappa)
         self.count = 0
         self.detected = False
         self.residual = 0.0
@@ -258,9 +284,10 @@ class FaultTolerance:
         """Flux/speed part of eq. 2 rows 1-2: a2 phi_r + a3 p omega J phi_r (A/s)."""
         c = self.c
         w_e = c.p * x[4]
-        return (c.a2 * x[2] + c.a3 * w_e * x[3], c.a2 * x[3] - c.a3 * w_e * x[2])
+        a2 = self._a2
+        return (a2 * x[2] + c.a3 * w_e * x[3], a2 * x[3] - c.a3 * w_e * x[2])
 
-    def step(self, y_a: float, y_b: float, x_hat):
+    def step(self, y_a: float, y_b: float, x_hat, armed: bool = True):
         """Advance one sample with the raw measured current y at t_k and the estimate at t_k.
 
         The flux rotates by p*omega*Ts per period (0.056 rad at 140 rad/s, Ts = 200 us): holding
@@ -281,8 +308,11 @@ class FaultTolerance:
         r_a = y_a - m_a
         r_b = y_b - m_b
         self.residual = abs(r_a) + abs(r_b)                      # eq. 39
+        if self.params.gamma_r > 0 and not self.detected:
+            self._adapt_kappa(r_a, r_b, x_hat)
         if not self.detected:
-            self.count = self.count + 1 if self.residual > self.params.threshold else 0
+            self.count = self.count + 1 if (armed and self.residual > self.params.threshold) \
+                else 0
             self.detected = self.count >= self.params.n_confirm
         active = self.params.enabled and self.detected
         if sensor:
@@ -305,6 +335,24 @@ class FaultTolerance:
                 self.u_ad = (0.0, 0.0)
             self._y_prev = (y_a, y_b)
         return self
+
+    def _adapt_kappa(self, r_a: float, r_b: float, x_hat) -> None:
+        """Output-error gradient on the model's resistance factor (not in the paper; the
+        sensitivity method of parameter estimation for fault detection, Isermann, Automatica
+        20(4) 1984): s = d i_model/d kappa obeys s+ = Ad s + Bd (a1 i_model + a2 phi_hat)
+        (nominal a1, a2: every resistance term scales with kappa), the residual is ~ dkappa s,
+        and kappa += gamma_r Ts Re(r s)/(|s|^2 + s0^2), s0 = 0.1 A, removes dkappa at the rate
+        gamma_r whatever the current level. Called before the detection latch, with the
+        residual of this sample (r has not yet seen the new kappa)."""
+        c = self.c
+        m_a, m_b = self.i_model
+        s_a, s_b = self._sens
+        s_a = self.Ad * s_a + self.Bd * (c.a1 * m_a + c.a2 * x_hat[2])
+        s_b = self.Ad * s_b + self.Bd * (c.a1 * m_b + c.a2 * x_hat[3])
+        self._sens = (s_a, s_b)
+        k = self.kappa + (self.params.gamma_r * self.Ts * (r_a * s_a + r_b * s_b)
+                          / (s_a * s_a + s_b * s_b + 0.01))
+        self._set_kappa(min(3.0, max(0.5, k)))
 
     def hold(self, x_hat, u_a: float, u_b: float) -> None:
         """Remember what acts over [t_k, t_k+1]: the voltage applied (eq. 43 part included),

@@ -111,6 +111,55 @@ class Observer(abc.ABC):
         return math.hypot(self.x_hat[2], self.x_hat[3])
 
 
+P_REGEN = 1.0   # W: estimated mechanical power below -P_REGEN counts as regenerating
+
+
+def resistance_step(kappa: float, e: complex, i_pred: complex, phi_pred: complex,
+                    omega: float, c, rate: float, lo: float, hi: float) -> float:
+    """One step of the resistance-factor adaptation (not in the paper; Kubota, Matsuse &
+    Nakano, IEEE TIA 29(2) 1993, stator-resistance adaptation of the adaptive flux observer).
+
+    The plant's Rs and Rr are taken as kappa x nominal (both windings heat together; the issue's
+    mismatch cases scale them together). Every coefficient of eq. 5 that holds a resistance is
+    proportional to it: a1, a2, a4, a5 = kappa x nominal. The gradient of the current equation
+    (eq. 2 rows 1-2) with respect to kappa is g = a1 i + a2 phi (A/s per unit), so the current
+    error e = y - i_pred grows along +g when the true kappa is larger; the normalised gradient
+    law ``kappa += rate Re(conj(e) g) / (|g|^2 + G0^2)`` (rate = gamma_r |a1| Ts, G0 = 10 A/s
+    for standstill without current) drives it to the plant's. At steady state g reduces to
+    -(Rs i_d + (Rs + Rr Lm^2/Lr^2) i_q)/(sigma Ls) in the flux frame: Kubota's e . i_hat law
+    plus the rotor part, which is what makes the flux estimate right through zero speed, where
+    Rs i is the whole stator voltage. kappa is clamped to [lo, hi].
+
+    Frozen while regenerating (omega x torque < -P_REGEN = -1 W, from the estimates; the
+    margin keeps it adapting at standstill, where the estimated power is noise): there the
+    speed-adaptive observer with Rs adaptation has an unstable region at low speed (Kubota,
+    Sato, Tamura, Matsuse, IEEE TIA 38(4) 2002; Hinkkanen & Luomi, IEEE TIE 51(6) 2004), where a
+    resistance error and a speed error give nearly the same current error. Measured here (LO,
+    Rs = Rr x 2, decelerating 50 -> -50 rad/s with the vehicle): adapting through the braking
+    phase swung the true flux to 0.83-1.34 x its reference (rate 15 1/s); frozen, it stays
+    within a few per cent. Resistance is thermal (minutes): holding it through a braking
+    transient loses nothing.
+    """
+    if omega * c.k_T * (phi_pred.real * i_pred.imag - phi_pred.imag * i_pred.real) < -P_REGEN:
+        return kappa                  # regenerating: frozen (docstring)
+    g = c.a1 * i_pred + c.a2 * phi_pred
+    kappa += rate * (e.real * g.real + e.imag * g.imag) / (g.real * g.real + g.imag * g.imag
+                                                           + 100.0)
+    return lo if kappa < lo else hi if kappa > hi else kappa
+
+
+def check_resistance_params(p, prefix: str) -> None:
+    """gamma_r >= 0 (0: off) and 0 < r_factor_min <= 1 <= r_factor_max (observer params)."""
+    v = p.gamma_r
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        raise ValueError(f'{prefix}.gamma_r: must be a finite number >= 0 (0: off), got {v!r}')
+    lo, hi = p.r_factor_min, p.r_factor_max
+    if not (isinstance(lo, (int, float)) and math.isfinite(lo) and 0 < lo <= 1):
+        raise ValueError(f'{prefix}.r_factor_min: must be in (0, 1], got {lo!r}')
+    if not (isinstance(hi, (int, float)) and math.isfinite(hi) and hi >= 1):
+        raise ValueError(f'{prefix}.r_factor_max: must be a finite number >= 1, got {hi!r}')
+
+
 def check_state(x_hat: Sequence[float], who: str) -> List[float]:
     """Validate a 5-element estimate; return it as a list of floats (ValueError otherwise)."""
     try:

@@ -46,7 +46,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from .base import Observer, check_state
+from .base import Observer, check_resistance_params, check_state, resistance_step
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
 
@@ -71,12 +71,28 @@ class EKFParams:
     p_reset: covariance diagonal installed by reset() (bumpless swap from another observer's
        converged estimate, believed to ~1 rad/s / 3 mWb): with p0 instead, a fresh EKF
        reset to a good estimate jumps by ~5 rad/s in its first steps; with p_reset ~0.16.
+    gamma_r, r_factor_min, r_factor_max: resistance-factor adaptation, as the LO's
+       (LOParams; base.resistance_step), driven by the EKF's innovation and run beside the
+       filter (dual estimation: kappa is not a state, so F, P stay 5x5 and the paper's filter
+       is unchanged when gamma_r = 0).
+    phi_min: below this a-priori flux modulus (Wb) the speed is not corrected (0: always).
+       At zero flux the current equation does not depend on the speed (its only speed term
+       is p omega J phi_r), so during the flux build-up any model error (a resistance
+       mismatch) is read as speed: Rs = Rr x 0.7 gave a 63 rad/s spike at standstill. The
+       speed row of P C^T is dropped from the update there and the speed's cross-covariances
+       are cleared (omega and its variance are left to the prediction, the rest of the filter
+       is unchanged): kept, the cross terms built up over the build-up made the speed jump by
+       ~60 rad/s the moment the flux crossed phi_min.
     """
 
     q: Tuple[float, ...] = (1.0e-5, 1.0e-5, 1.0e-8, 1.0e-8, 5.0e-2)
     r: Tuple[float, ...] = (1.0e-3, 1.0e-3)
     p0: Tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0e3)
     p_reset: Tuple[float, ...] = (1.0e-3, 1.0e-3, 1.0e-5, 1.0e-5, 1.0)
+    gamma_r: float = 0.0
+    r_factor_min: float = 0.5
+    r_factor_max: float = 3.0
+    phi_min: float = 0.0
 
     def validate(self, prefix: str = 'observer.ekf') -> None:
         """Raise ValueError('observer.ekf.<key>: reason')."""
@@ -95,6 +111,11 @@ class EKFParams:
                     raise ValueError(f'{prefix}.{key}: element {j} must be > 0, got {e!r}')
                 if not strict and e < 0:
                     raise ValueError(f'{prefix}.{key}: element {j} must be >= 0, got {e!r}')
+        check_resistance_params(self, prefix)
+        if isinstance(self.phi_min, bool) or not isinstance(self.phi_min, (int, float)) \
+                or not math.isfinite(self.phi_min) or self.phi_min < 0:
+            raise ValueError(f'{prefix}.phi_min: must be a number >= 0 (0: off), '
+                             f'got {self.phi_min!r}')
 
 
 def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
@@ -175,6 +196,11 @@ class ExtendedKalmanFilter(Observer):
         self._kap = c.a1 + c.a3 * c.a4
         self._jp = complex(0.0, c.p)
         self._ddel = self._jp * self._kap
+        self._phi_min2 = p.phi_min * p.phi_min
+        self._adapt_r = p.gamma_r > 0
+        self._r_rate = p.gamma_r * abs(c.a1) * h
+        self._nom = (c.a1, c.a4, c.a5)
+        self.r_factor = 1.0
         self.P = np.diag(np.asarray(p.p0, dtype=float))
         self._set_state(check_state([0.0] * 5 if x0 is None else x0, 'observer.ekf'))
 
@@ -266,6 +292,10 @@ class ExtendedKalmanFilter(Observer):
         P += self._Q
         # ---- update with y_k -------------------------------------------------------------
         PC = P[:, :2].copy()                       # P- C^T (5x2)
+        if self._phi_min2 > 0.0 and p1.real * p1.real + p1.imag * p1.imag < self._phi_min2:
+            PC[4] = 0.0                            # speed unobservable at zero flux
+            P[4, :4] = 0.0
+            P[:4, 4] = 0.0
         (s11, s12), (s21, s22) = PC[:2].tolist()
         s11 += self._r1
         s22 += self._r2
@@ -291,4 +321,17 @@ class ExtendedKalmanFilter(Observer):
         self.innovation = (na, nb)
         self.S = ((s11, s12), (s12, s22))
         self.nis = na * wa + nb * wb
+        if self._adapt_r:
+            pr = self.params
+            self._set_r_factor(resistance_step(self.r_factor, complex(na, nb), i1, p1, w,
+                                               self.coeffs, self._r_rate, pr.r_factor_min,
+                                               pr.r_factor_max))
         self.k += 1
+
+    def _set_r_factor(self, kappa: float) -> None:
+        """Rs, Rr = kappa x nominal: a1, a4, a5 (and kap, ddel) are proportional to kappa."""
+        a1, a4, a5 = self._nom
+        self._a1, self._a4, self._a5 = a1 * kappa, a4 * kappa, a5 * kappa
+        self._kap = self._a1 + self._a3 * self._a4
+        self._ddel = self._jp * self._kap
+        self.r_factor = kappa

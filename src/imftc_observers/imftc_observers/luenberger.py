@@ -87,7 +87,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
-from .base import Observer, check_state
+from .base import Observer, check_resistance_params, check_state, resistance_step
 
 __all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
 
@@ -116,6 +116,12 @@ class LOParams:
        continuous-time design: halving Ts at the same noise density raises it by ~sqrt(2).
        With tau_p >> Ts the proportional path sees noise of bandwidth 1/(2 tau_p) whatever Ts
        (not in the paper; an anti-aliasing choice). The integral path already averages.
+    gamma_r: resistance-factor adaptation rate (1/s, 0 = off, the paper's LO): Rs and Rr
+       estimated as kappa x nominal (base.resistance_step, Kubota et al. 1993). Without it a
+       +50 % Rs/Rr plant loses 20-30 % of its true rotor flux at standstill and through zero
+       speed (the LO's flux is then wrong by the Rs i drop the model misses) and the FTC's
+       current model sees a 0.5-1 A residual: false alarm (issue 8, docs/ftc.md).
+    r_factor_min, r_factor_max: clamp of kappa.
     """
 
     k: float = 2.0
@@ -123,6 +129,9 @@ class LOParams:
     Ki: float = 15000.0
     omega_max: float = 2000.0
     tau_p: float = 0.0
+    gamma_r: float = 0.0
+    r_factor_min: float = 0.5
+    r_factor_max: float = 3.0
 
     def validate(self, prefix: str = 'observer.lo') -> None:
         """Raise ValueError('observer.lo.<key>: reason')."""
@@ -142,6 +151,7 @@ class LOParams:
             raise ValueError(f'{prefix}.omega_max: must be > 0, got {self.omega_max!r}')
         if num('tau_p') < 0:
             raise ValueError(f'{prefix}.tau_p: must be >= 0 (0: no filter), got {self.tau_p!r}')
+        check_resistance_params(self, prefix)
 
 
 def lo_gains(c, k: float, omega: float):
@@ -186,6 +196,10 @@ class LuenbergerObserver(Observer):
         # exact discretisation of the first-order low-pass (1 when tau_p = 0: no filter)
         self._lp = 1.0 - math.exp(-self.Ts / p.tau_p) if p.tau_p > 0 else 1.0
         self._wmax = float(p.omega_max)
+        # resistance-factor adaptation: a1, a4, a5 and both gains are proportional to kappa
+        self._adapt_r = p.gamma_r > 0
+        self._r_rate = p.gamma_r * abs(c.a1) * self.Ts
+        self._nom = (c.a1, c.a4, c.a5, self._ki_re, self._kphi_c)
         self.reset([0.0] * 5 if x0 is None else x0)
 
     # ------------------------------------------------------------------------------------
@@ -204,6 +218,14 @@ class LuenbergerObserver(Observer):
         self.eps = 0.0
         self._eps_f = 0.0
         self.k = 0
+        self.r_factor = 1.0
+        self._set_r_factor(1.0)
+
+    def _set_r_factor(self, kappa: float) -> None:
+        a1, a4, a5, ki_re, kphi_c = self._nom
+        self._a1, self._a4, self._a5 = a1 * kappa, a4 * kappa, a5 * kappa
+        self._ki_re, self._kphi_c = ki_re * kappa, kphi_c * kappa
+        self.r_factor = kappa
 
     @property
     def integral_state(self) -> float:
@@ -269,6 +291,10 @@ class LuenbergerObserver(Observer):
             w = wmax
         elif w < -wmax:
             w = -wmax
+        if self._adapt_r:
+            p = self.params
+            self._set_r_factor(resistance_step(self.r_factor, e, ip, pp, w, self.coeffs,
+                                               self._r_rate, p.r_factor_min, p.r_factor_max))
         self._int = I
         self._w = w
         self._i = i1

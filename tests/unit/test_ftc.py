@@ -29,14 +29,15 @@ def harmonic(t):
     return fa, fb
 
 
-def run(params, T, t_fault=math.inf, sensor_scale=0.0, dyn_scale=0.0, noise=0.02, seed=0):
+def run(params, T, t_fault=math.inf, sensor_scale=0.0, dyn_scale=0.0, noise=0.02, seed=0,
+        plant_motor=MOTOR, V=200.0, f=35.0, probe=None):
     """Plant + FTC (with the true state as estimate). Returns per-sample arrays t, residual,
     detected, f_next (2), true sensor fault (2)."""
-    plant = InductionMotor(MOTOR, n_sub=2)
+    plant = InductionMotor(plant_motor, n_sub=2)
     rng = np.random.default_rng(seed)
     ftc = FaultTolerance(params, TS, COEF)
     n = int(round(T / TS))
-    V, w = 200.0, 2 * math.pi * 35.0
+    w = 2 * math.pi * f
     x = [0.0] * 6
     out = []
     started = False
@@ -48,7 +49,8 @@ def run(params, T, t_fault=math.inf, sensor_scale=0.0, dyn_scale=0.0, noise=0.02
             yb = x[1] + sensor_scale * fb + noise * rng.standard_normal()
             ftc.step(ya, yb, x[:5])
             out.append((t, ftc.residual, float(ftc.detected), ftc.f_next[0], ftc.f_next[1],
-                        sensor_scale * fa, sensor_scale * fb))
+                        sensor_scale * fa, sensor_scale * fb)
+                       + ((probe(ftc),) if probe else ()))
         ua, ub = V * math.cos(w * t), V * math.sin(w * t)
         u_a, u_b = ua + ftc.u_ad[0], ub + ftc.u_ad[1]
         if t >= T0:
@@ -182,3 +184,50 @@ def test_phasor_estimator_reconstructs_eq7_fault():
 def test_phasor_flag_validated():
     with pytest.raises(ValueError):
         FTCParams(phasor=1).validate()
+
+
+def test_model_resistance_adaptation_removes_the_mismatch_residual():
+    """Plant Rs = Rr x 1.8, FTC model nominal, open loop 60 V / 8 Hz (low speed, where the Rs
+    drop is a large part of the voltage), true flux/speed as the estimate. Nominal model
+    (gamma_r = 0): the residual exceeds the 0.3 A threshold (false alarm). gamma_r = 100 1/s:
+    kappa reaches 1.8 within 5 % and the residual stays at noise level (< 0.2 A) from 0.3 s
+    after the start of the model, no detection."""
+    hot = MotorParams(Rs=1.8 * MOTOR.Rs, Rr=1.8 * MOTOR.Rr)
+    kw = dict(T=1.6, plant_motor=hot, V=60.0, f=8.0, probe=lambda f: f.kappa)
+    R0 = run(FTCParams(q=1e-6), **kw)
+    assert R0[:, 1].max() > 0.3
+    R = run(FTCParams(q=1e-6, gamma_r=100.0), **kw)
+    late = R[:, 0] > T0 + 0.3
+    assert R[late, 1].max() < 0.2
+    assert R[:, 2].max() == 0.0
+    assert R[-1, 7] == pytest.approx(1.8, rel=0.05)
+
+
+def test_model_resistance_frozen_at_detection():
+    """After detection the residual holds the fault: kappa must not move any more."""
+    R = run(FTCParams(q=1e-6, gamma_r=100.0, frequencies_hz=(15.0, 35.0)), T=1.5,
+            t_fault=1.0, sensor_scale=1.0, probe=lambda f: f.kappa)
+    det = R[:, 2] > 0.5
+    assert det.any()
+    assert np.all(R[det, 7] == R[np.argmax(det), 7])
+
+
+def test_arm_delay_and_gamma_r_validated():
+    for kw, key in (({'gamma_r': -1.0}, 'gamma_r'), ({'arm_delay': -0.1}, 'arm_delay')):
+        with pytest.raises(ValueError, match=key):
+            FTCParams(**kw).validate()
+
+
+def test_detection_waits_for_the_armed_flag():
+    """FaultTolerance.step(armed=False) never counts towards detection (the controller arms it
+    arm_delay after the flux reference settles); the residual is still computed."""
+    ftc = FaultTolerance(FTCParams(q=1e-6), TS, COEF)
+    x = [0.0] * 5
+    for _ in range(20):
+        ftc.step(5.0, 5.0, x, armed=False)
+        ftc.hold(x, 0.0, 0.0)
+    assert ftc.residual > 0.3 and not ftc.detected
+    for _ in range(5):
+        ftc.step(5.0, 5.0, x)
+        ftc.hold(x, 0.0, 0.0)
+    assert ftc.detected

@@ -538,3 +538,60 @@ def test_lo_proportional_filter_makes_speed_noise_follow_the_noise_density():
     assert raw[1] / raw[0] > 1.2
     assert abs(filt[1] / filt[0] - 1.0) < 0.10
     assert filt[0] < raw[0]
+
+
+# --------------------------------------------------------------------------------------------
+# resistance-factor adaptation (issue 8; base.resistance_step, Kubota et al. 1993)
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize('name', ['lo', 'ekf'])
+def test_resistance_adaptation_moves_to_the_plant_factor(name):
+    """Plant Rs, Rr = 1.6 x nominal, open loop at low frequency (60 V / 8 Hz, 2 N.m motoring
+    load, where the Rs drop is a large part of the voltage), the observer started from the
+    true state at 0.6 s with kappa = 1 (nominal). Measured: with gamma_r = 15 (paper.yaml)
+    kappa reaches 1.35 (LO) / 1.23 (EKF) in 2 s, with 50 1.57 / 1.50: the observer absorbs
+    part of the current error in its flux and speed, so the effective rate is a fraction of
+    gamma_r (a resistance is thermal; seconds are fast enough). Checked: kappa rises
+    monotonically (sampled every 0.4 s) without overshooting 1.6, ends above 1.2 (gamma 15)
+    and within 8 % of 1.6 (gamma 50), and the final flux error is below 0.6 x (gamma 15) and
+    0.25 x (gamma 50) that of the non-adaptive observer."""
+    hot = MotorParams(Rs=1.6 * MOTOR.Rs, Rr=1.6 * MOTOR.Rr)
+    X, U, Y = simulate(V=60.0, f=8.0, T=2.6, t_load=0.0, T_L=2.0, motor=hot)
+    ferr = {}
+    for gamma in (0.0, 15.0, 50.0):
+        obs = make_observer(name, MOTOR, TS, {'gamma_r': gamma})
+        obs.reset(X[K0, :5])
+        ks = []
+        for k in range(K0 + 1, len(Y)):
+            obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+            ks.append(obs.r_factor)
+        x = obs.x_hat
+        ferr[gamma] = math.hypot(x[2] - X[-1, 2], x[3] - X[-1, 3]) / math.hypot(*X[-1, 2:4])
+        if gamma:
+            samples = ks[::2000] + [ks[-1]]
+            assert all(b >= a for a, b in zip(samples, samples[1:])), samples
+            assert max(ks) <= 1.6 * 1.01
+        if gamma == 15.0:
+            assert ks[-1] > 1.2
+        if gamma == 50.0:
+            assert ks[-1] == pytest.approx(1.6, rel=0.08)
+    assert ferr[15.0] < 0.6 * ferr[0.0]
+    assert ferr[50.0] < 0.25 * ferr[0.0]
+
+
+def test_resistance_adaptation_off_is_the_paper_observer():
+    """gamma_r = 0 (default): bitwise the same estimates as before the option existed
+    (kappa stays exactly 1, no coefficient is touched)."""
+    X, U, Y = simulate(T=0.8, noise=0.02)
+    a, _, _ = run(make_observer('lo', MOTOR, TS), U, Y, K0, X[K0, :5])
+    b, _, _ = run(make_observer('lo', MOTOR, TS, {'gamma_r': 0.0}), U, Y, K0, X[K0, :5])
+    assert np.array_equal(a, b)
+
+
+def test_resistance_and_phi_min_validation():
+    for cfg, key in (({'gamma_r': -1.0}, 'gamma_r'), ({'r_factor_min': 0.0}, 'r_factor_min'),
+                     ({'r_factor_max': 0.9}, 'r_factor_max')):
+        for name in ('lo', 'ekf'):
+            with pytest.raises(ValueError, match=key):
+                make_observer(name, MOTOR, TS, cfg)
+    with pytest.raises(ValueError, match='phi_min'):
+        make_observer('ekf', MOTOR, TS, {'phi_min': -0.1})

@@ -298,3 +298,45 @@ def test_diverging_run_is_reported_not_a_crash(tmp_path):
     assert 'diverges at t = 0.8000 s' in (out / 'report.md').read_text()
     for name in doc['figures']:
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
+
+
+def _synthetic(n=2001, Ts=1e-3):
+    """A healthy run dict (estimates = truth, flux at its reference, speed tracking)."""
+    t = np.arange(n) * Ts
+    one = np.ones(n)
+    run = {'t': t, 'omega_ref': 50.0 * one, 'omega': 50.0 * one, 'omega_hat': 50.0 * one,
+           'phi_ref': 0.8 * one, 'phi': 0.8 * one, 'phi_hat': 0.8 * one,
+           'i_s_alpha': one, 'i_s_beta': one, 'i_hat_alpha': one, 'i_hat_beta': one,
+           'meta': {'label': 'syn'}}
+    return run
+
+
+def test_divergence_judged_on_true_states_too():
+    """Issue 8: an observer that agrees with a plant gone wrong is not a healthy drive. The
+    true flux at 3x its reference (estimate still right) from 1.2 s is a true-state divergence
+    the estimate check alone misses; a true speed 60 rad/s off its reference too."""
+    run = _synthetic()
+    assert R.divergence_times(run) == {'est': None, 'true': None}
+    run['phi'] = np.where(run['t'] >= 1.2, 2.4, 0.8)
+    dv = R.divergence_times(run)
+    assert dv['est'] is None and dv['true'] == pytest.approx(1.2)
+    assert R.divergence_time(run) == pytest.approx(1.2)
+    run = _synthetic()
+    run['omega'] = np.where(run['t'] >= 1.5, -10.0, 50.0)
+    run['omega_hat'] = run['omega'].copy()
+    assert R.divergence_times(run)['true'] == pytest.approx(1.5)
+    assert R.flux_true_dev(_synthetic()) == 0.0
+
+
+def test_fault_deviation_against_twin():
+    """RMS(omega - omega_twin) over t >= T_f only: a common error (both runs 3 rad/s off
+    the reference) cancels, a 2 rad/s sine after the fault gives sqrt(2) rad/s."""
+    run, twin = _synthetic(), _synthetic()
+    for r in (run, twin):
+        r['omega'] = r['omega'] - 3.0
+    t = run['t']
+    run['omega'] = run['omega'] + np.where(t >= 1.0, 2.0 * np.sin(2 * np.pi * 10 * t), 0.0)
+    rms, mx = R.fault_deviation(run, twin, 1.0)
+    assert rms == pytest.approx(math.sqrt(2.0), rel=1e-2)
+    assert mx == pytest.approx(2.0, rel=1e-3)
+    assert R.fault_deviation(run, None, 1.0) == (None, None)

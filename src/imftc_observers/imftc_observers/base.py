@@ -69,6 +69,11 @@ class Observer(abc.ABC):
     """
 
     name: str = ''
+    # True: the resistance-factor adaptation (gamma_r) holds its value. The observer stage
+    # sets it once the FTC has detected a fault: from then on the measurement is corrected by
+    # an estimate whose error would be read as a resistance change (measured, EKF-FTC on the
+    # paper scenario: 12-20 s tracking RMSE 0.148 rad/s adapting, 0.090 held).
+    hold_resistance: bool = False
     x_hat: List[float]
     i_pred: Tuple[float, float]
     innovation: Tuple[float, float]

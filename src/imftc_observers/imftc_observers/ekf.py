@@ -321,7 +321,7 @@ class ExtendedKalmanFilter(Observer):
         self.innovation = (na, nb)
         self.S = ((s11, s12), (s12, s22))
         self.nis = na * wa + nb * wb
-        if self._adapt_r:
+        if self._adapt_r and not self.hold_resistance:
             pr = self.params
             self._set_r_factor(resistance_step(self.r_factor, complex(na, nb), i1, p1, w,
                                                self.coeffs, self._r_rate, pr.r_factor_min,

@@ -291,7 +291,7 @@ class LuenbergerObserver(Observer):
             w = wmax
         elif w < -wmax:
             w = -wmax
-        if self._adapt_r:
+        if self._adapt_r and not self.hold_resistance:
             p = self.params
             self._set_r_factor(resistance_step(self.r_factor, e, ip, pp, w, self.coeffs,
                                                self._r_rate, p.r_factor_min, p.r_factor_max))

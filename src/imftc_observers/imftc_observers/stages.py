@@ -19,6 +19,7 @@ class ObserverStage:
 
     def step(self, meas, volt_prev, ftc_prev):
         o = self.obs
+        o.hold_resistance = ftc_prev[1] > 0.5          # FTC 'detected' (Observer docstring)
         o.step(meas[0] - ftc_prev[4], meas[1] - ftc_prev[5], volt_prev[0], volt_prev[1],
                ftc_prev[6], ftc_prev[7])
         x = o.x_hat

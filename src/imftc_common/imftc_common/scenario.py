@@ -58,6 +58,8 @@ def _coerce(value, default, key: str):
             raise ValueError(f'{key}: expected a string, got {value!r}')
         return value
     if isinstance(default, tuple):
+        if value == 'auto':
+            return value          # a list that is identified online (ftc.frequencies_hz)
         if not isinstance(value, (list, tuple)):
             raise ValueError(f'{key}: expected a list, got {value!r}')
         if default and all(_is_number(d) for d in default) or not default:

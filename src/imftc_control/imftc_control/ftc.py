@@ -43,7 +43,14 @@ class FTCParams:
     fault_class: str = 'sensor'         # which fault class the reconstruction is designed for
     threshold: float = 0.3              # A, on the eq. 39 residual
     n_confirm: int = 5                  # consecutive samples above threshold before latching
-    frequencies_hz: tuple = (20.0,)     # known fault frequencies (eq. 9)
+    frequencies_hz: tuple = (20.0,)     # known fault frequencies (eq. 9), or 'auto'
+    # 'auto' (issue 8): the frequencies are not known; after detection up to max_tones tones
+    # are identified from the residual (AutoHarmonicEstimator: a spectral estimate over the
+    # first ident_window seconds after detection, refined every ident_window on the last
+    # second) and the exosystem estimator is built on them.
+    max_tones: int = 2
+    ident_window: float = 0.25          # s
+    tone_min_amplitude: float = 0.1     # A: weaker spectral peaks are not taken as fault tones
     include_dc: bool = True             # estimate an offset too
     # phasor: one exosystem shared by the two channels, as the paper writes the fault (eq. 7:
     # F_1 = sum A sin(w t + phi), F_2 = sum A cos(w t + phi)): each tone is ONE rotating phasor
@@ -85,9 +92,27 @@ class FTCParams:
             raise ValueError(f'{prefix}.threshold: must be > 0, got {self.threshold!r}')
         if not (isinstance(self.n_confirm, int) and self.n_confirm >= 1):
             raise ValueError(f'{prefix}.n_confirm: must be an integer >= 1')
-        for f in self.frequencies_hz:
-            if not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0):
-                raise ValueError(f'{prefix}.frequencies_hz: each must be > 0, got {f!r}')
+        if isinstance(self.frequencies_hz, str):
+            if self.frequencies_hz != 'auto':
+                raise ValueError(f"{prefix}.frequencies_hz: expected a list of Hz or 'auto', "
+                                 f'got {self.frequencies_hz!r}')
+            if not (isinstance(self.max_tones, int) and not isinstance(self.max_tones, bool)
+                    and self.max_tones >= 1):
+                raise ValueError(f'{prefix}.max_tones: must be an integer >= 1 with '
+                                 f"frequencies_hz: auto, got {self.max_tones!r}")
+            if self.phasor:
+                raise ValueError(f'{prefix}.phasor: not available with frequencies_hz: auto '
+                                 '(the identified tones may be of either sequence)')
+            if not (math.isfinite(self.ident_window) and 0.05 <= self.ident_window <= 1.0):
+                raise ValueError(f'{prefix}.ident_window: must be in [0.05, 1] s, '
+                                 f'got {self.ident_window!r}')
+            if not (math.isfinite(self.tone_min_amplitude) and self.tone_min_amplitude > 0):
+                raise ValueError(f'{prefix}.tone_min_amplitude: must be > 0, '
+                                 f'got {self.tone_min_amplitude!r}')
+        else:
+            for f in self.frequencies_hz:
+                if not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0):
+                    raise ValueError(f'{prefix}.frequencies_hz: each must be > 0, got {f!r}')
         if not self.frequencies_hz and not self.include_dc:
             raise ValueError(f'{prefix}.frequencies_hz: empty and include_dc false: '
                              'nothing to estimate')
@@ -101,6 +126,11 @@ class FTCParams:
             raise ValueError(f'{prefix}.arm_delay: must be >= 0 s, got {self.arm_delay!r}')
         if not (math.isfinite(self.gamma_r) and self.gamma_r >= 0):
             raise ValueError(f'{prefix}.gamma_r: must be >= 0 (0: off), got {self.gamma_r!r}')
+
+    @property
+    def auto(self) -> bool:
+        """frequencies_hz: auto (identified online)."""
+        return isinstance(self.frequencies_hz, str)
 
 
 def exosystem(freqs_hz, include_dc: bool, Ts: float):
@@ -214,6 +244,137 @@ class PhasorFaultEstimator:
         return float(post[0]), float(post[1]), float(nxt[0]), float(nxt[1])
 
 
+IDENT_MAX_WINDOW = 1.0      # s: the refinement uses at most the last second of residual
+IDENT_F_MIN = 2.0           # Hz: below, the offset (DC) state holds it
+IDENT_STATOR_GUARD = 3.0    # Hz: no tone taken within this of the stator frequency
+IDENT_REL = 0.2             # a tone is at least this fraction of the strongest one
+IDENT_RETUNE = 2e-3         # relative frequency change that rebuilds the estimator
+
+
+def identify_tones(z, Ts: float, max_tones: int, a_min: float, f_stator: float = None):
+    """Tones of a complex residual record z = r_a + j r_b (not in the paper; issue 8).
+
+    Spectral identification: Hann window, zero-padded FFT (x8), the two sequences of each
+    frequency combined (a per-channel tone at f is the pair +f, -f: sqrt(|X(f)|^2 + |X(-f)|^2)),
+    local maxima above max(a_min, IDENT_REL x the strongest) between IDENT_F_MIN and the
+    Nyquist frequency / 4, at least two unpadded bins apart, none within IDENT_STATOR_GUARD of
+    the stator frequency (there the residual holds the observer's own model error, the loop
+    FTCParams.q warns about); each peak refined by parabolic interpolation of the log magnitude
+    (Grandke, IEEE TIM 32(2) 1983: with a Hann window the bias is < 1 % of a bin).
+    Returns [(frequency_hz, amplitude_A)] strongest first, at most max_tones.
+    """
+    z = np.asarray(z, complex)
+    n = len(z)
+    if n < 16:
+        return []
+    z = z - z.mean()
+    w = np.hanning(n)
+    nfft = 8 * (1 << (n - 1).bit_length())
+    X = np.fft.fft(z * w, nfft)
+    scale = 2.0 / w.sum()          # amplitude of a real tone a sin(...) in one channel
+    k = np.arange(1, nfft // 8)
+    df = 1.0 / (nfft * Ts)
+    P = 0.5 * scale * np.sqrt(np.abs(X[k]) ** 2 + np.abs(X[nfft - k]) ** 2)
+    f = k * df
+    peaks = np.flatnonzero((P[1:-1] > P[:-2]) & (P[1:-1] >= P[2:])) + 1
+    peaks = peaks[f[peaks] >= IDENT_F_MIN]
+    if f_stator is not None:
+        peaks = peaks[np.abs(f[peaks] - abs(f_stator)) > IDENT_STATOR_GUARD]
+    if not len(peaks):
+        return []
+    peaks = peaks[np.argsort(-P[peaks])]
+    floor = max(a_min, IDENT_REL * P[peaks[0]])
+    sep = 2.0 / (n * Ts)
+    out = []
+    for j in peaks:
+        if P[j] < floor or len(out) >= max_tones:
+            break
+        lm, l0, lp = np.log(P[j - 1:j + 2])
+        d = 0.5 * (lm - lp) / (lm - 2.0 * l0 + lp)
+        fj = (k[j] + d) * df
+        if all(abs(fj - g) > sep for g, _ in out):
+            out.append((float(fj), float(P[j])))
+    return out
+
+
+class AutoHarmonicEstimator:
+    """``frequencies_hz: auto``: identify the fault tones online, then estimate them with the
+    per-channel exosystem observer (HarmonicFaultEstimator) on the identified frequencies.
+
+    Not in the paper (issue 8: a real drive does not know the frequencies of a sensor fault).
+    Choice, docs/ftc.md: spectral identification (identify_tones) on the residual recorded
+    after detection, first after ident_window, then every ident_window on the last
+    IDENT_MAX_WINDOW seconds (frequency resolution and accuracy grow with the record), the
+    estimator rebuilt when a frequency moves by more than IDENT_RETUNE, keeping the states of
+    the tones it keeps (each tone's pair is its current sin/cos value, continuous across a small
+    retune). Before the first identification only the offset state (include_dc) acts.
+    Same step() contract as HarmonicFaultEstimator.
+    """
+
+    def __init__(self, params: FTCParams, Ts: float):
+        self.params = params
+        self.Ts = Ts
+        self.n_win = max(16, int(round(params.ident_window / Ts)))
+        self.n_max = int(round(IDENT_MAX_WINDOW / Ts))
+        self.reset()
+
+    def reset(self) -> None:
+        self.freqs = ()
+        self.amplitudes = ()
+        self.inner = self._build(())
+        self.collecting = False
+        self._buf = []
+        self._since = 0
+        self.f_stator = None
+
+    def _build(self, freqs):
+        if not freqs and not self.params.include_dc:
+            return None
+        import dataclasses
+        return HarmonicFaultEstimator(dataclasses.replace(self.params, frequencies_hz=freqs),
+                                      self.Ts)
+
+    def start(self) -> None:
+        """Detection latched: record the residual from now on."""
+        self.collecting = True
+        self._buf = []
+        self._since = 0
+
+    def _identify(self) -> None:
+        tones = identify_tones(self._buf, self.Ts, self.params.max_tones,
+                               self.params.tone_min_amplitude, self.f_stator)
+        freqs = tuple(sorted(f for f, _ in tones))
+        same = (len(freqs) == len(self.freqs) and all(
+            abs(a - b) <= IDENT_RETUNE * b for a, b in zip(freqs, self.freqs)))
+        self.amplitudes = tuple(a for _, a in sorted(tones))
+        if same:
+            return
+        old, old_f = self.inner, self.freqs
+        self.inner = self._build(freqs)
+        self.freqs = freqs
+        if old is not None and self.inner is not None:
+            dc = 1 if self.params.include_dc else 0
+            self.inner.psi[:, :dc] = old.psi[:, :dc]
+            for i, fn in enumerate(freqs):      # keep the state of a tone that stays
+                for j, fo in enumerate(old_f):
+                    if abs(fn - fo) <= 0.05 * fo:
+                        self.inner.psi[:, dc + 2 * i:dc + 2 * i + 2] = \
+                            old.psi[:, dc + 2 * j:dc + 2 * j + 2]
+
+    def step(self, z_alpha: float, z_beta: float):
+        if self.collecting:
+            self._buf.append(complex(z_alpha, z_beta))
+            if len(self._buf) > self.n_max:
+                del self._buf[0]
+            self._since += 1
+            if self._since >= self.n_win:
+                self._since = 0
+                self._identify()
+        if self.inner is None:
+            return 0.0, 0.0, 0.0, 0.0
+        return self.inner.step(z_alpha, z_beta)
+
+
 class FaultTolerance:
     """Residual (eq. 39), latched detection, reconstruction (eq. 41-42) and reconfiguration (eq. 43).
 
@@ -251,8 +412,12 @@ class FaultTolerance:
         self.c = coeffs
         self.g = coeffs.g
         self._set_kappa(1.0)
-        self.estimator = (PhasorFaultEstimator(params, Ts) if params.phasor
-                          else HarmonicFaultEstimator(params, Ts))
+        if params.auto:
+            self.estimator = AutoHarmonicEstimator(params, Ts)
+        elif params.phasor:
+            self.estimator = PhasorFaultEstimator(params, Ts)
+        else:
+            self.estimator = HarmonicFaultEstimator(params, Ts)
         self.reset()
 
     def _set_kappa(self, kappa: float) -> None:
@@ -314,6 +479,10 @@ class FaultTolerance:
             self.count = self.count + 1 if (armed and self.residual > self.params.threshold) \
                 else 0
             self.detected = self.count >= self.params.n_confirm
+            if self.detected and self.params.auto:
+                self.estimator.start()
+        if self.params.auto:
+            self.estimator.f_stator = self._stator_frequency(x_hat)
         active = self.params.enabled and self.detected
         if sensor:
             fa, fb, na, nb = self.estimator.step(r_a, r_b)
@@ -335,6 +504,34 @@ class FaultTolerance:
                 self.u_ad = (0.0, 0.0)
             self._y_prev = (y_a, y_b)
         return self
+
+    @property
+    def mode(self) -> int:
+        """/control/ftc mode (contract.FTC_MODES): 0 monitoring (nothing detected or FTC
+        disabled), 1 sensor-fault exosystem correction, 2 dynamics compensation (eq. 43),
+        3 two-sensor operation (a phase sensor isolated)."""
+        if not (self.detected and self.params.enabled):
+            return 0
+        if self.phase:
+            return 3
+        return 1 if self.params.fault_class == 'sensor' else 2
+
+    phase = 0      # isolated phase sensor: 0 none, 1-3 = a-c
+
+    def identified_hz(self, n: int):
+        """The first n identified fault frequencies (auto mode), zero-padded."""
+        f = tuple(self.estimator.freqs) if self.params.auto else ()
+        return (f + (0.0,) * n)[:n]
+
+    def _stator_frequency(self, x):
+        """Electrical frequency of the estimated rotor flux (Hz), from its rotation over the
+        period: the guard band of identify_tones."""
+        x0 = self._x_prev
+        if x0 is None:
+            return None
+        cross = x0[2] * x[3] - x0[3] * x[2]
+        dot = x0[2] * x[2] + x0[3] * x[3]
+        return math.atan2(cross, dot) / (2.0 * math.pi * self.Ts)
 
     def _adapt_kappa(self, r_a: float, r_b: float, x_hat) -> None:
         """Output-error gradient on the model's resistance factor (not in the paper; the

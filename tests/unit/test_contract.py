@@ -368,3 +368,10 @@ def test_bags_from_shuffled_arrivals_are_byte_identical(tmp_path):
     blobs = [p.read_bytes() for p in paths]
     assert len(blobs[0]) > 1000
     assert blobs[0] == blobs[1] == blobs[2]
+
+
+def test_ftc_record_length_matches_the_contract():
+    """The controller core packs /control/ftc without importing the contract: same length."""
+    from imftc_control.controller import N_FTC_FIELDS
+    assert len(C.FTC.fields) == N_FTC_FIELDS
+    assert C.FTC.fields[10:] == ('mode', 'phase', 'f1_hz', 'f2_hz', 'f3_hz', 'f4_hz')

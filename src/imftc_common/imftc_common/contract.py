@@ -75,9 +75,14 @@ VOLTAGE = Topic(
 FTC = Topic(
     '/control/ftc', 'sensor_msgs/msg/JointState', 'joint_state',
     ('residual', 'detected', 'f_hat_alpha', 'f_hat_beta', 'f_next_alpha', 'f_next_beta',
-     'd_next_alpha', 'd_next_beta', 'u_ad_alpha', 'u_ad_beta'),
+     'd_next_alpha', 'd_next_beta', 'u_ad_alpha', 'u_ad_beta', 'mode', 'phase',
+     'f1_hz', 'f2_hz', 'f3_hz', 'f4_hz'),
     'eq. 39 residual, latched detection, sensor-fault estimate at t_k and predicted for '
-    't_k+1 [A], dynamics-fault estimate for the next period [A/s], eq. 43 voltage [V]')
+    't_k+1 [A], dynamics-fault estimate for the next period [A/s], eq. 43 voltage [V]; '
+    'mode (FTC_MODES index), isolated phase (0 none, 1-3 = a-c), identified fault '
+    'frequencies [Hz] (ftc.frequencies_hz: auto; 0 = none)')
+# /control/ftc 'mode' values
+FTC_MODES = ('monitoring', 'sensor_exosystem', 'dynamics_compensation', 'two_sensors')
 REFERENCE = Topic(
     '/reference', 'sensor_msgs/msg/JointState', 'joint_state',
     ('omega_ref', 'd_omega_ref', 'dd_omega_ref', 'phi_ref', 'd_phi_ref', 'dd_phi_ref'),

@@ -10,6 +10,8 @@ import math
 from imftc_control.ftc import FaultTolerance, FTCParams
 from imftc_control.iolc import IOLC, IOLCParams, limit_voltage
 
+N_FTC_FIELDS = 16   # contract.FTC.fields (this core module does not import the ROS contract)
+
 
 class DriveController:
     """IOLC on the observer's estimate, with the FTC's eq. 43 voltage added and limited.
@@ -40,7 +42,8 @@ class DriveController:
         """Values of the /control/ftc message, in contract.FTC.fields order."""
         f = self.ftc
         return (f.residual, 1.0 if f.detected else 0.0, f.f_hat[0], f.f_hat[1],
-                f.f_next[0], f.f_next[1], f.d_next[0], f.d_next[1], f.u_ad[0], f.u_ad[1])
+                f.f_next[0], f.f_next[1], f.d_next[0], f.d_next[1], f.u_ad[0], f.u_ad[1],
+                float(f.mode), float(f.phase)) + f.identified_hz(4)
 
 
 class OpenLoopSource:
@@ -61,7 +64,7 @@ class OpenLoopSource:
         return self.A * math.cos(self.w * t), self.A * math.sin(self.w * t)
 
     def ftc_values(self):
-        return (0.0,) * 10
+        return (0.0,) * N_FTC_FIELDS
 
 
 def make_controller(scn, Ts: float, ftc_enabled: bool = True):

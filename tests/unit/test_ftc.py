@@ -231,3 +231,81 @@ def test_detection_waits_for_the_armed_flag():
         ftc.step(5.0, 5.0, x)
         ftc.hold(x, 0.0, 0.0)
     assert ftc.detected
+
+
+# --------------------------------------------------------------------------------------------
+# frequencies_hz: auto (issue 8)
+# --------------------------------------------------------------------------------------------
+def _tones_record(n, tones, noise=0.02, stator=None, seed=0):
+    t = np.arange(n) * TS
+    rng = np.random.default_rng(seed)
+    z = np.zeros(n, complex)
+    for f, A, ph in tones:            # eq. 7: f_a = A sin, f_b = A cos (negative sequence)
+        z += A * (np.sin(2 * np.pi * f * t + ph) + 1j * np.cos(2 * np.pi * f * t + ph))
+    if stator is not None:            # the observer's model error at the stator frequency
+        z += 0.08 * np.exp(1j * 2 * np.pi * stator * t)
+    return z + noise * (rng.standard_normal(n) + 1j * rng.standard_normal(n))
+
+
+def test_identify_tones_two_unknown_tones():
+    """0.25 s of residual with 13 Hz 0.6 A + 41 Hz 0.4 A, 0.02 A noise and a 0.08 A model error
+    at the stator frequency (25.5 Hz): both tones within 0.2 % (the issue asks 2 %), amplitudes
+    within 2 %, the stator-frequency line not taken (guard band, and below tone_min_amplitude)."""
+    from imftc_control.ftc import identify_tones
+    z = _tones_record(1250, ((13.0, 0.6, 0.0), (41.0, 0.4, 0.5)), stator=25.5)
+    got = sorted(identify_tones(z, TS, 3, 0.1, 25.5))
+    assert len(got) == 2
+    for (f, a), (f0, a0) in zip(got, ((13.0, 0.6), (41.0, 0.4))):
+        assert f == pytest.approx(f0, rel=2e-3)
+        assert a == pytest.approx(a0, rel=2e-2)
+    assert len(identify_tones(z, TS, 1, 0.1, 25.5)) == 1      # max_tones respected
+    assert identify_tones(_tones_record(1250, ()), TS, 2, 0.1) == []   # noise only: nothing
+
+
+def test_identify_tones_single_phase_harmonic_counts_once():
+    """A phase-a sensor harmonic is alpha only: both sequences at +-17 Hz, one tone of
+    amplitude A/2 per sequence, reported once."""
+    from imftc_control.ftc import identify_tones
+    t = np.arange(2500) * TS
+    got = identify_tones(0.5 * np.sin(2 * np.pi * 17.0 * t) + 0j, TS, 2, 0.1)
+    assert len(got) == 1 and got[0][0] == pytest.approx(17.0, rel=1e-3)
+
+
+def test_auto_estimator_reconstructs_unknown_tones():
+    """The FTC in auto mode on the open-loop plant (true state as estimate): 13 + 41 Hz fault at
+    1.0 s, detected within 2 ms, frequencies identified within 2 % 0.25 s later, and after 1.5 s
+    the predicted fault reconstructs it to the noise level (rms error < 0.05 A of 1 A peak)."""
+    global TONES
+    saved = TONES
+    TONES = ((13.0, 0.6, 0.0), (41.0, 0.4, 0.5))
+    try:
+        p = FTCParams(q=1e-6, frequencies_hz='auto', max_tones=2)
+        ftc_ref = []
+        R = run(p, T=2.6, t_fault=1.0, sensor_scale=1.0,
+                probe=lambda f: ftc_ref.append(f) or f.identified_hz(2)[0])
+        f_obj = ftc_ref[-1]
+    finally:
+        TONES = saved
+    t = R[:, 0]
+    t_det = t[np.argmax(R[:, 2] > 0.5)]
+    assert 1.0 <= t_det < 1.002
+    ident = t[np.argmax(R[:, 7] > 0)]
+    assert ident <= t_det + 0.25 + 2 * TS
+    assert f_obj.identified_hz(2) == pytest.approx((13.0, 41.0), rel=0.02)
+    last = t > 2.3
+    err = np.hypot(R[last, 3] - R[last, 5], R[last, 4] - R[last, 6])
+    assert math.sqrt(np.mean(err ** 2)) < 0.05
+    assert f_obj.mode == 1
+
+
+@pytest.mark.parametrize('kw, key', [
+    (dict(frequencies_hz='auto', max_tones=0), 'ftc.max_tones'),
+    (dict(frequencies_hz='tones'), 'ftc.frequencies_hz'),
+    (dict(frequencies_hz='auto', phasor=True), 'ftc.phasor'),
+    (dict(frequencies_hz='auto', ident_window=0.0), 'ftc.ident_window'),
+    (dict(threshold=0.0), 'ftc.threshold'),
+    (dict(threshold=-0.3), 'ftc.threshold'),
+])
+def test_bad_auto_configuration_names_the_key(kw, key):
+    with pytest.raises(ValueError, match=key.replace('.', r'\.')):
+        FTCParams(**kw).validate()

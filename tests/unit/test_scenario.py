@@ -172,3 +172,21 @@ def test_ts_exactly_representable_values_pass(tmp_path):
         scn = load(_write(tmp_path, _merge(scenario={'Ts': Ts, 'duration': 0.01})))
         assert scn.run.Ts_ns == round(Ts * 1e9)
     assert math.isclose(load(_write(tmp_path, _merge(scenario={'Ts': 1e-4}))).run.Ts, 1e-4)
+
+
+@pytest.mark.parametrize('ftc, fault, key', [
+    ({'frequencies_hz': 'auto', 'max_tones': 0}, None, 'ftc.max_tones'),
+    ({'threshold': 0.0}, None, 'ftc.threshold'),
+    ({}, {'type': 'offset', 'channel': 'd', 'start': 1.0, 'bias': 0.1}, 'channel'),
+])
+def test_bad_ftc_configuration_is_one_line_naming_the_key(ftc, fault, key):
+    """Issue 8: auto with 0 tones, a phase that does not exist, a threshold <= 0."""
+    raw = yaml.safe_load((pathlib.Path(__file__).resolve().parents[2] / 'ros_ws' / 'scenarios'
+                          / 'paper.yaml').read_text())
+    raw['ftc'].update(ftc)
+    if fault:
+        raw['faults']['sensor'].append(fault)
+    with pytest.raises(ScenarioError) as e:
+        parse(raw, 'paper.yaml')
+    msg = str(e.value)
+    assert '\n' not in msg and key in msg and msg.startswith('paper.yaml: ')

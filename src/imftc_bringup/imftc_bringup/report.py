@@ -216,7 +216,9 @@ def load_run(path, label=None):
     Not in the paper.  Keys: t [s]; omega, omega_hat, omega_ref [rad/s]; phi (|phi_r| true),
     phi_hat (|phi_hat_r|), phi_ref [Wb]; phi_r_alpha/beta, phi_hat_alpha/beta; i_s_alpha/beta
     (true), i_meas_alpha/beta (measured), i_hat_alpha/beta (estimate), i_pred_alpha/beta [A];
-    residual, detected (0/1), f_hat_alpha/beta, f_next_alpha/beta [A], d_next_alpha/beta [A/s],
+    residual, detected (0/1), ftc_mode (contract.FTC_MODES index), ftc_phase (0, 1-3 = a-c),
+    f_id (n x 4, identified fault frequencies [Hz], 0 = none), f_hat_alpha/beta,
+    f_next_alpha/beta [A], d_next_alpha/beta [A/s],
     u_ad_alpha/beta [V]; e_alpha, e_beta (injected sensor error incl. noise) [A], f_s1, f_s2
     [A/s]; V_v [m/s], T_L, torque_e [N.m]; Rs, Rr [Ohm]; u_alpha, u_beta [V].
     ``meta`` (a dict, the only non-array entry): path, label, observer ('lo', 'ekf' or e.g.
@@ -291,6 +293,9 @@ def assemble_run(v, t, observer, path='<memory>', label=None, notes=()):
     run['phi_ref'] = v(R, 'phi_ref')
     run['residual'] = v(F, 'residual')
     run['detected'] = v(F, 'detected')
+    run['ftc_mode'] = v(F, 'mode')
+    run['ftc_phase'] = v(F, 'phase')
+    run['f_id'] = np.stack([v(F, f'f{j}_hz') for j in range(1, 5)], axis=1)
     run['f_s1'] = v(FT, 'f_s1')
     run['f_s2'] = v(FT, 'f_s2')
     run['V_v'] = v(EV, 'V_v')
@@ -421,6 +426,27 @@ def fault_deviation(run, twin, fault_time):
         if not np.all(np.isfinite(d)):
             return math.nan, math.nan
         return _rms(d), float(np.max(np.abs(d)))
+
+
+def identification_time(run, true_hz, fault_time, tol=0.02):
+    """First time after fault_time from which, to the end of the run, every true fault
+    frequency has an identified one (/control/ftc f1..f4_hz) within tol (relative) and no
+    identified frequency is spurious (farther than tol from all true ones); minus fault_time
+    [s]. None if that never holds."""
+    t, F = run['t'], run['f_id']
+    true_hz = np.asarray(true_hz, float)
+    ok = np.ones(len(t), bool)
+    for f in true_hz:
+        ok &= np.any(np.abs(F - f) <= tol * f, axis=1)
+    for j in range(F.shape[1]):
+        fj = F[:, j]
+        ok &= (fj == 0) | np.any(np.abs(fj[:, None] - true_hz[None, :])
+                                 <= tol * true_hz[None, :], axis=1)
+    ok &= t >= fault_time
+    if not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    return float(t[bad[-1] + 1] - fault_time) if len(bad) else 0.0
 
 
 def flux_true_dev(run, t_settle=T_SETTLE):

@@ -182,14 +182,21 @@ def _metrics_only(job):
 
 def _faulty_vs_twin(job):
     """Twin run first (FTC on; it sees no fault), then FTC on and off against it."""
-    from imftc_bringup.report import compute_metrics
+    from imftc_bringup.report import compute_metrics, identification_time
     from imftc_bringup.results import fault_start
     _, twin = simulate_run(without_faults(job['raw']), job['observer'], True, 'twin')
     tw = compute_metrics(twin, None)
     out = {'twin_false_alarm': tw['false_alarm'], 'twin_diverged': tw['diverged_at']}
     for ftc in (True, False):
         scn, run = simulate_run(job['raw'], job['observer'], ftc, job['key'])
-        m = compute_metrics(run, fault_start(scn), twin=twin)
+        tf = fault_start(scn)
+        m = compute_metrics(run, tf, twin=twin)
+        if ftc and job.get('tones'):
+            m['ident_time'] = identification_time(run, job['tones'], tf)
+            m['ident_at_1s'] = tuple(run['f_id'][np.searchsorted(run['t'], tf + 1.0)])
+            m['ident_end'] = tuple(run['f_id'][-1])
+        m['mode_end'] = int(run['ftc_mode'][-1])
+        m['phase_end'] = int(run['ftc_phase'][-1])
         out[ftc] = m
     return out
 
@@ -231,10 +238,20 @@ def case_paper(args, pool, out):
 
 
 def case_tones(args, pool, out):
-    jobs = [dict(raw=tones_raw(s, args.duration), observer=o, key=f'13+41 Hz s{s} {o}')
-            for s in args.seeds for o in args.observers]
-    case_faulty('Two unknown tones (13 Hz 0.6 A, 41 Hz 0.4 A), ftc.frequencies_hz: auto',
-                jobs, pool, out)
+    tones = [c['frequency_hz'] for c in UNKNOWN_TONES]
+    jobs = [dict(raw=tones_raw(s, args.duration), observer=o, key=f'13+41 Hz s{s} {o}',
+                 tones=tones) for s in args.seeds for o in args.observers]
+    res, _ = case_faulty('Two unknown tones (13 Hz 0.6 A, 41 Hz 0.4 A), ftc.frequencies_hz: '
+                         'auto', jobs, pool, out)
+    out.append('\n| run | identified within 2 % after [s] | identified 1 s after onset [Hz] | '
+               'at the end [Hz] | mode at the end |')
+    out.append('|---|---|---|---|---|')
+    from imftc_common.contract import FTC_MODES
+    for job, r in zip(jobs, res):
+        m = r[True]
+        fs = lambda v: ', '.join(f'{x:.3f}' for x in v if x)
+        out.append(f"| {job['key']} | {_f(m['ident_time'])} | {fs(m['ident_at_1s'])} | "
+                   f"{fs(m['ident_end'])} | {FTC_MODES[m['mode_end']]} |")
     out.append('')
 
 

@@ -249,19 +249,23 @@ IDENT_F_MIN = 2.0           # Hz: below, the offset (DC) state holds it
 IDENT_STATOR_GUARD = 3.0    # Hz: no tone taken within this of the stator frequency
 IDENT_REL = 0.2             # a tone is at least this fraction of the strongest one
 IDENT_RETUNE = 2e-3         # relative frequency change that rebuilds the estimator
+IDENT_STATIONARY = 5e-3     # the two halves of a refinement record agree within this
 
 
 def identify_tones(z, Ts: float, max_tones: int, a_min: float, f_stator: float = None):
     """Tones of a complex residual record z = r_a + j r_b (not in the paper; issue 8).
 
-    Spectral identification: Hann window, zero-padded FFT (x8), the two sequences of each
-    frequency combined (a per-channel tone at f is the pair +f, -f: sqrt(|X(f)|^2 + |X(-f)|^2)),
-    local maxima above max(a_min, IDENT_REL x the strongest) between IDENT_F_MIN and the
-    Nyquist frequency / 4, at least two unpadded bins apart, none within IDENT_STATOR_GUARD of
-    the stator frequency (there the residual holds the observer's own model error, the loop
+    Spectral identification: Hann window, zero-padded FFT (x8) of the COMPLEX residual, so each
+    sequence has its own line (eq. 7's fault, f_a + j f_b = j A e^{-j(w t + phi)}, sits at -f; a
+    single-phase harmonic at both +f and -f), local maxima above max(a_min, IDENT_REL x the
+    strongest) with IDENT_F_MIN <= |f| <= Nyquist / 4, none within IDENT_STATOR_GUARD of the
+    signed stator frequency (there the residual holds the observer's own model error, the loop
     FTCParams.q warns about); each peak refined by parabolic interpolation of the log magnitude
-    (Grandke, IEEE TIM 32(2) 1983: with a Hann window the bias is < 1 % of a bin).
-    Returns [(frequency_hz, amplitude_A)] strongest first, at most max_tones.
+    (Grandke, IEEE TIM 32(2) 1983: with a Hann window the bias is < 1 % of a bin); the two
+    sequences of one |f| count once (the per-channel estimator models both). Keeping the
+    sequences apart matters: the fault-induced speed ripple at f_s - f puts an observer
+    model error of the opposite sequence at ~f (measured: combined, 13 Hz read as 12.73 Hz).
+    Returns [(|frequency| Hz, amplitude A)] strongest first, at most max_tones.
     """
     z = np.asarray(z, complex)
     n = len(z)
@@ -270,28 +274,27 @@ def identify_tones(z, Ts: float, max_tones: int, a_min: float, f_stator: float =
     z = z - z.mean()
     w = np.hanning(n)
     nfft = 8 * (1 << (n - 1).bit_length())
-    X = np.fft.fft(z * w, nfft)
-    scale = 2.0 / w.sum()          # amplitude of a real tone a sin(...) in one channel
-    k = np.arange(1, nfft // 8)
-    df = 1.0 / (nfft * Ts)
-    P = 0.5 * scale * np.sqrt(np.abs(X[k]) ** 2 + np.abs(X[nfft - k]) ** 2)
-    f = k * df
+    X = np.fft.fftshift(np.fft.fft(z * w, nfft))
+    f = np.fft.fftshift(np.fft.fftfreq(nfft, Ts))
+    P = np.abs(X) / w.sum()        # amplitude of a complex line A e^{j w t}
+    keep = (np.abs(f) >= IDENT_F_MIN) & (np.abs(f) <= 0.125 / Ts)
     peaks = np.flatnonzero((P[1:-1] > P[:-2]) & (P[1:-1] >= P[2:])) + 1
-    peaks = peaks[f[peaks] >= IDENT_F_MIN]
+    peaks = peaks[keep[peaks]]
     if f_stator is not None:
-        peaks = peaks[np.abs(f[peaks] - abs(f_stator)) > IDENT_STATOR_GUARD]
+        peaks = peaks[np.abs(f[peaks] - f_stator) > IDENT_STATOR_GUARD]
     if not len(peaks):
         return []
     peaks = peaks[np.argsort(-P[peaks])]
     floor = max(a_min, IDENT_REL * P[peaks[0]])
     sep = 2.0 / (n * Ts)
+    df = f[1] - f[0]
     out = []
     for j in peaks:
         if P[j] < floor or len(out) >= max_tones:
             break
         lm, l0, lp = np.log(P[j - 1:j + 2])
         d = 0.5 * (lm - lp) / (lm - 2.0 * l0 + lp)
-        fj = (k[j] + d) * df
+        fj = abs(f[j] + d * df)
         if all(abs(fj - g) > sep for g, _ in out):
             out.append((float(fj), float(P[j])))
     return out
@@ -304,8 +307,9 @@ class AutoHarmonicEstimator:
     Not in the paper (issue 8: a real drive does not know the frequencies of a sensor fault).
     Choice, docs/ftc.md: spectral identification (identify_tones) on the residual recorded
     after detection, first after ident_window, then every ident_window on the last
-    IDENT_MAX_WINDOW seconds (frequency resolution and accuracy grow with the record), the
-    estimator rebuilt when a frequency moves by more than IDENT_RETUNE, keeping the states of
+    IDENT_MAX_WINDOW seconds recorded since the last rebuild (frequency resolution and accuracy
+    grow with the record), the estimator rebuilt when a frequency moves by more than
+    IDENT_RETUNE, keeping the states of
     the tones it keeps (each tone's pair is its current sin/cos value, continuous across a small
     retune). Before the first identification only the offset state (include_dc) acts.
     Same step() contract as HarmonicFaultEstimator.
@@ -340,19 +344,38 @@ class AutoHarmonicEstimator:
         self._buf = []
         self._since = 0
 
+    def _tones(self, z):
+        return tuple(sorted(identify_tones(z, self.Ts, self.params.max_tones,
+                                           self.params.tone_min_amplitude, self.f_stator)))
+
     def _identify(self) -> None:
-        tones = identify_tones(self._buf, self.Ts, self.params.max_tones,
-                               self.params.tone_min_amplitude, self.f_stator)
-        freqs = tuple(sorted(f for f, _ in tones))
+        tones = self._tones(self._buf)
+        freqs = tuple(f for f, _ in tones)
+        if self.freqs and len(self._buf) >= 2 * self.n_win:
+            # refinement only on a stationary record: while the compensation converges it
+            # changes the observer's own error at the tones (part of the residual), the record
+            # is not one tone and its peak is pulled (EKF: 13 Hz read as 12.73 Hz at 1 s).
+            # Both halves must give the same frequencies within IDENT_STATIONARY.
+            h = len(self._buf) // 2
+            a, b = self._tones(self._buf[:h]), self._tones(self._buf[h:])
+            if len(a) != len(freqs) or len(b) != len(freqs) or any(
+                    abs(x[0] - y[0]) > IDENT_STATIONARY * y[0] for x, y in zip(a, b)):
+                return
         same = (len(freqs) == len(self.freqs) and all(
             abs(a - b) <= IDENT_RETUNE * b for a, b in zip(freqs, self.freqs)))
-        self.amplitudes = tuple(a for _, a in sorted(tones))
+        self.amplitudes = tuple(a for _, a in tones)
         if same:
             return
         old, old_f = self.inner, self.freqs
         self.inner = self._build(freqs)
         self.freqs = freqs
-        if old is not None and self.inner is not None:
+        if not old_f and self.inner is not None:
+            # first tones: replay the record so the estimator starts where it would be had it
+            # known the frequencies from the detection on (its time constant, ~0.3 s at
+            # q = 1e-6, is of the order of the record)
+            for z in self._buf:
+                self.inner.step(z.real, z.imag)
+        elif old is not None and self.inner is not None:
             dc = 1 if self.params.include_dc else 0
             self.inner.psi[:, :dc] = old.psi[:, :dc]
             for i, fn in enumerate(freqs):      # keep the state of a tone that stays

@@ -2,7 +2,7 @@
 # Regenerate docs/results.md: paper.yaml and paper_dynamics_fault.yaml x {lo, ekf} x FTC on/off
 # (monolithic simulator in-process, 2 worker processes), metrics via imftc_bringup.report,
 # acceptance checks (PASS/FAIL) and the Ts-halving check (paper.yaml at Ts = 100 us).
-#   scripts/results.sh [--out FILE] [--workers N] [--no-ts-check] [--keep-bags DIR]
+#   scripts/results.sh [--out FILE] [--workers N] [--no-ts-check] [--keep-bags DIR] [--issue8]
 # Takes ~3 min on 2 cores. Details: src/imftc_bringup/imftc_bringup/results.py.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

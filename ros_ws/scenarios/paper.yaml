@@ -76,3 +76,7 @@ ftc:
   # Detection armed 0.2 s after the flux reference has settled (FTCParams.arm_delay): the
   # observers' cold-start convergence at standstill is not a fault.
   arm_delay: 0.2
+  # Phase-sensor faults: zero sequence of the three sensors above 0.1 A for n_confirm samples
+  # (sensor noise 0.02 A per phase -> 0.012 A rms zero sequence: 8.7 sigma), then isolation
+  # over 5 ms and two-sensor operation (FTCParams.zero_threshold, docs/ftc.md).
+  zero_threshold: 0.1

@@ -309,3 +309,89 @@ def test_auto_estimator_reconstructs_unknown_tones():
 def test_bad_auto_configuration_names_the_key(kw, key):
     with pytest.raises(ValueError, match=key.replace('.', r'\.')):
         FTCParams(**kw).validate()
+
+
+# --------------------------------------------------------------------------------------------
+# phase-sensor faults: zero sequence + model residual isolation (issue 8)
+# --------------------------------------------------------------------------------------------
+def _phase_run(kind, phase, T=1.3, t_fault=1.0, noise=0.02, seed=1):
+    """Open-loop plant (200 V / 35 Hz), three phase sensors with noise, ONE faulty from
+    t_fault; the FTC gets (i_alpha, i_beta, i_0) as the injector publishes them and the true
+    state as estimate. Returns (t_detected, t_isolated, phase, mode)."""
+    from imftc_plant.motor import clarke, inverse_clarke
+    plant = InductionMotor(MOTOR, n_sub=2)
+    rng = np.random.default_rng(seed)
+    ftc = FaultTolerance(FTCParams(q=1e-6, zero_threshold=0.1), TS, COEF)
+    w = 2 * math.pi * 35.0
+    x = [0.0] * 6
+    started, stuck = False, None
+    t_det = t_iso = None
+    j = 'abc'.index(phase)
+    for k in range(int(round(T / TS))):
+        t = k * TS
+        if started:
+            m = [v + noise * rng.standard_normal() for v in inverse_clarke(x[0], x[1])]
+            if t >= t_fault:
+                if kind == 'offset':
+                    m[j] += 0.5
+                elif kind == 'gain':
+                    m[j] *= 0.7
+                elif kind == 'stuck':
+                    stuck = m[j] if stuck is None else stuck
+                    m[j] = stuck
+                elif kind == 'dropout':
+                    m[j] = 0.0
+                else:
+                    m[j] += 0.5 * math.sin(2 * math.pi * 17.0 * t)
+            ya, yb = clarke(*m)
+            ftc.step(ya, yb, x[:5], True, sum(m) / 3.0)
+            if ftc.detected and t_det is None:
+                t_det = t
+            if ftc.phase and t_iso is None:
+                t_iso = t
+        ua, ub = 200.0 * math.cos(w * t), 200.0 * math.sin(w * t)
+        if t >= T0:
+            if not started:
+                ftc.i_model = (x[0], x[1])
+                started = True
+            ftc.hold(x[:5], ua, ub)
+        x = list(plant.step(ua, ub, 0.0, TS))
+    return t_det, t_iso, ftc.phase, ftc.mode
+
+
+@pytest.mark.parametrize('kind', ['offset', 'gain', 'stuck', 'dropout', 'harmonic'])
+@pytest.mark.parametrize('phase', ['a', 'b', 'c'])
+def test_phase_sensor_fault_isolated(kind, phase):
+    """Each fault type on each phase: no detection before the fault, the right phase isolated
+    within 50 ms of the onset (the issue's bound), two-sensor mode (3)."""
+    t_det, t_iso, ph, mode = _phase_run(kind, phase)
+    assert t_det is not None and t_det >= 1.0
+    assert t_iso is not None and t_iso - 1.0 <= 0.050
+    assert ph == 'abc'.index(phase) + 1 and mode == 3
+
+
+def test_no_fault_no_phase_detection_with_twice_the_noise():
+    t_det, t_iso, ph, mode = _phase_run('none', 'a', T=1.6, t_fault=math.inf, noise=0.04)
+    assert t_det is None and ph == 0 and mode == 0
+
+
+def test_alpha_beta_fault_is_not_a_phase_fault():
+    """The paper's alpha-beta harmonic has no zero sequence: detected by the model residual,
+    no phase isolated, exosystem mode (1) after the isolation window."""
+    R = run(FTCParams(q=1e-6, frequencies_hz=(15.0, 35.0), zero_threshold=0.1), T=1.2,
+            t_fault=1.0, sensor_scale=1.0, probe=lambda f: f.mode * 10 + f.phase)
+    assert R[-1, 7] == 10
+
+
+def test_two_sensor_current_drops_the_faulty_sensor():
+    """Readings m = true + a 0.7 A error on sensor x: the rebuilt (i_alpha, i_beta) equal the
+    true ones exactly (to rounding), for each x."""
+    from imftc_observers.stages import two_sensor_current
+    from imftc_plant.motor import clarke, inverse_clarke
+    true = (1.3, -0.4)
+    for x in range(3):
+        m = list(inverse_clarke(*true))
+        m[x] += 0.7
+        ya, yb = clarke(*m)
+        got = two_sensor_current(ya, yb, sum(m) / 3.0, x + 1)
+        assert got == pytest.approx(true, abs=1e-12)

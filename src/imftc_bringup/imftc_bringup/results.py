@@ -475,12 +475,44 @@ def write_doc(path, cmd, results, ts_results, wall, workers):
     return fails
 
 
+ISSUE8_RUNS = (
+    ['--cases', 'paper,tones', '--seeds', '1,2,3,4,5'],
+    ['--cases', 'mismatch', '--seeds', '1'],
+    ['--cases', 'mismatch', '--seeds', '1', '--noise-scale', '2'],
+    ['--cases', 'phase', '--seeds', '1'],
+)
+
+
+def append_issue8(path, workers):
+    """Append the issue 8 tables (robustness.py) to the results document."""
+    from imftc_bringup import robustness
+    parts = ['', '# Issue 8: FTC without an oracle', '',
+             'Module `imftc_bringup.robustness` (cases, definitions and thresholds in its '
+             'docstring; figures of each faulty run against a fault-free twin run with the '
+             'same seed). Commands: ' + '; '.join(
+                 '`scripts/robustness.sh ' + ' '.join(r) + '`' for r in ISSUE8_RUNS) + '.', '']
+    with tempfile.TemporaryDirectory(prefix='imftc_issue8_') as tmp:
+        for i, r in enumerate(ISSUE8_RUNS):
+            out = os.path.join(tmp, f'{i}.md')
+            robustness.main(r + ['--workers', str(workers), '--out', out])
+            text = pathlib.Path(out).read_text().splitlines()
+            parts += ['## ' + text[0].lstrip('# ')] + [ln.replace('## ', '### ', 1)
+                                                       if ln.startswith('## ') else ln
+                                                       for ln in text[1:]]
+    with open(path, 'a') as f:
+        f.write('\n'.join(parts) + '\n')
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='results.sh', description=__doc__.splitlines()[0])
     ap.add_argument('--out', default=str(ROOT / 'docs' / 'results.md'))
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--no-ts-check', action='store_true', help='skip the Ts-halving runs')
     ap.add_argument('--keep-bags', default=None, help='keep the MCAP bags in this directory')
+    ap.add_argument('--issue8', action='store_true',
+                    help='append the issue 8 evaluation (imftc_bringup.robustness): paper and '
+                         'unknown tones over seeds 1-5, Rs/Rr mismatch (1x and 2x noise) and '
+                         'phase-sensor faults on seed 1')
     a = ap.parse_args(argv)
     from imftc_common.scenario import ScenarioError, load
     t0 = time.perf_counter()
@@ -543,6 +575,8 @@ def main(argv=None) -> int:
     cmd = 'scripts/results.sh' + (' ' + ' '.join(shlex.quote(x) for x in argv)
                                   if argv else '')
     fails = write_doc(a.out, cmd, results, ts_results, wall, a.workers)
+    if a.issue8:
+        append_issue8(a.out, a.workers)
     print(f'results: wrote {a.out} in {wall:.0f} s; {len(fails)} failed checks', file=sys.stderr)
     for s in fails:
         print(f'results: FAIL {s}', file=sys.stderr)

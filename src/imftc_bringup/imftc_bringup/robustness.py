@@ -65,7 +65,7 @@ def without_faults(raw):
     tw = copy.deepcopy(raw)
     f = tw.get('faults') or {}
     tw['faults'] = {'sensor': [x for x in (f.get('sensor') or []) if x['type'] == 'noise']}
-    tw['scenario']['name'] = tw['scenario']['name'] + '_twin'
+    tw['scenario']['name'] = 'twin'
     return tw
 
 
@@ -91,6 +91,27 @@ def tones_raw(seed=1, duration=None):
         if f['type'] == 'harmonic':
             f['components'] = [dict(c) for c in UNKNOWN_TONES]
     raw['ftc']['frequencies_hz'] = 'auto'
+    return raw
+
+
+PHASE_FAULTS = {
+    'offset': {'type': 'offset', 'bias': 0.5},
+    'gain': {'type': 'gain', 'gain_error': -0.3},
+    'stuck': {'type': 'stuck'},
+    'dropout': {'type': 'dropout', 'value': 0.0},
+    'harmonic': {'type': 'harmonic', 'components': [{'frequency_hz': 17.0, 'amplitude': 0.5}]},
+}
+
+
+def phase_raw(kind, phase, seed=1, duration=None):
+    """The paper scenario with ONE phase-sensor fault (from 12 s) instead of its harmonic."""
+    raw = base_raw()
+    raw['scenario'].update(name=f'phase_{kind}_{phase}', seed=seed,
+                           duration=duration or 16.0)
+    f = dict(PHASE_FAULTS[kind], channel=phase, start=12.0)
+    if kind == 'dropout':
+        f = {'type': 'stuck', 'channel': phase, 'start': 12.0, 'value': 0.0}
+    raw['faults']['sensor'] = [x for x in raw['faults']['sensor'] if x['type'] == 'noise'] + [f]
     return raw
 
 
@@ -180,11 +201,21 @@ def _metrics_only(job):
     return job_run(job)[0]
 
 
+_TWINS = {}
+
+
 def _faulty_vs_twin(job):
     """Twin run first (FTC on; it sees no fault), then FTC on and off against it."""
     from imftc_bringup.report import compute_metrics, identification_time
     from imftc_bringup.results import fault_start
-    _, twin = simulate_run(without_faults(job['raw']), job['observer'], True, 'twin')
+    import json
+    tw_raw = without_faults(job['raw'])
+    key = (job['observer'], json.dumps(tw_raw, sort_keys=True, default=str))
+    if key not in _TWINS:               # one twin per observer and scenario body, per process
+        if len(_TWINS) > 4:
+            _TWINS.clear()
+        _TWINS[key] = simulate_run(tw_raw, job['observer'], True, 'twin')[1]
+    twin = _TWINS[key]
     tw = compute_metrics(twin, None)
     out = {'twin_false_alarm': tw['false_alarm'], 'twin_diverged': tw['diverged_at']}
     for ftc in (True, False):
@@ -196,6 +227,8 @@ def _faulty_vs_twin(job):
             m['ident_at_1s'] = tuple(run['f_id'][np.searchsorted(run['t'], tf + 1.0)])
             m['ident_end'] = tuple(run['f_id'][-1])
         m['mode_end'] = int(run['ftc_mode'][-1])
+        iso = np.flatnonzero(run['ftc_phase'] > 0)
+        m['iso_time'] = float(run['t'][iso[0]] - tf) if len(iso) else None
         m['phase_end'] = int(run['ftc_phase'][-1])
         out[ftc] = m
     return out
@@ -255,6 +288,27 @@ def case_tones(args, pool, out):
     out.append('')
 
 
+def case_phase(args, pool, out):
+    jobs = [dict(raw=phase_raw(k, ph, s, args.duration), observer=o, key=f'{k} {ph} s{s} {o}',
+                 phase=ph) for s in args.seeds for k in PHASE_FAULTS for ph in 'abc'
+            for o in args.observers]
+    res, _ = case_faulty('One phase-sensor fault (offset 0.5 A, gain 0.7, stuck, drop-out to 0, '
+                         '17 Hz 0.5 A) on phase a, b or c from 12 s', jobs, pool, out)
+    out.append('\n| run | isolated phase | right | isolated after [ms] | mode at the end |')
+    out.append('|---|---|---|---|---|')
+    from imftc_common.contract import FTC_MODES
+    n_ok = 0
+    for job, r in zip(jobs, res):
+        m = r[True]
+        ok = m['phase_end'] == 'abc'.index(job['phase']) + 1 and m['iso_time'] is not None \
+            and m['iso_time'] <= 0.050
+        n_ok += ok
+        iso = 'never' if m['iso_time'] is None else f"{1e3 * m['iso_time']:.1f}"
+        out.append(f"| {job['key']} | {' abc'[m['phase_end']]} | {'yes' if ok else 'NO'} | "
+                   f"{iso} | {FTC_MODES[m['mode_end']]} |")
+    out.append(f'\n{n_ok}/{len(jobs)} runs: right phase isolated within 50 ms.\n')
+
+
 def _f(v):
     if v is None:
         return 'n/a'
@@ -267,7 +321,8 @@ def _t(v):
     return 'no' if v is None else f'{v:.3f} s'
 
 
-CASES = {'mismatch': case_mismatch, 'tones': case_tones, 'paper': case_paper}
+CASES = {'mismatch': case_mismatch, 'tones': case_tones, 'paper': case_paper,
+         'phase': case_phase}
 
 
 def main(argv=None) -> int:

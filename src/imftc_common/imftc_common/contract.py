@@ -59,7 +59,9 @@ MOTOR_STATE = Topic(
     'true plant state at t_k [A, A, Wb, Wb, rad/s, rad, N.m] and Rs, Rr over [t_k, t_k+Ts]')
 CURRENT_MEASURED = Topic(
     '/motor/current_measured', 'geometry_msgs/msg/Vector3Stamped', 'vector3',
-    ('i_alpha', 'i_beta', 'unused'), 'measured stator current at t_k (x = alpha, y = beta) [A]')
+    ('i_alpha', 'i_beta', 'i_zero'),
+    'measured stator current at t_k (x = alpha, y = beta) and the zero sequence of the three '
+    'phase sensors (m_a + m_b + m_c)/3 (z; 0 for a healthy star-connected machine) [A]')
 FAULT_TRUTH = Topic(
     '/fault/truth', 'sensor_msgs/msg/JointState', 'joint_state',
     ('e_alpha', 'e_beta', 'e_a', 'e_b', 'e_c', 'f_s1', 'f_s2'),

@@ -32,7 +32,7 @@ class DriveController:
         not used: see FaultTolerance); y: raw measured current."""
         # ref = (omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref)
         self._settled = self._settled + 1 if (ref[4] == 0.0 and ref[3] > 0.0) else 0
-        ftc = self.ftc.step(y[0], y[1], x_hat, self._settled > self._arm_steps)
+        ftc = self.ftc.step(y[0], y[1], x_hat, self._settled > self._arm_steps, y[2])
         u_a, u_b = self.iolc.step(x_hat, ref)
         u_a, u_b, _ = limit_voltage(u_a + ftc.u_ad[0], u_b + ftc.u_ad[1], self.u_max)
         ftc.hold(x_hat, u_a, u_b)
@@ -43,7 +43,7 @@ class DriveController:
         f = self.ftc
         return (f.residual, 1.0 if f.detected else 0.0, f.f_hat[0], f.f_hat[1],
                 f.f_next[0], f.f_next[1], f.d_next[0], f.d_next[1], f.u_ad[0], f.u_ad[1],
-                float(f.mode), float(f.phase)) + f.identified_hz(4)
+                float(f.mode), float(f.phase if f.params.enabled else 0)) + f.identified_hz(4)
 
 
 class OpenLoopSource:

@@ -27,6 +27,7 @@ What the paper gives and what we do (docs/ftc.md has the full argument):
 """
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -74,6 +75,13 @@ class FTCParams:
     # with the flux 8 % low), a false alarm that then latches the FTC onto a fault that does
     # not exist. The residual, its record and the kappa adaptation run regardless.
     arm_delay: float = 0.0
+    # Phase-sensor faults (issue 8): the three sensors of the star-connected machine must sum
+    # to zero; their zero sequence i_0 (/motor/current_measured z) above zero_threshold for
+    # n_confirm samples is a detection too, and after detection the faulty phase is isolated
+    # over isolation_window (FaultTolerance._isolate) and the drive runs on the two healthy
+    # sensors (mode two_sensors). 0 = off (the paper: alpha-beta faults only).
+    zero_threshold: float = 0.0         # A
+    isolation_window: float = 1.0e-3    # s
     # Bandwidth rule for q/r (the gain only depends on the ratio): the estimator must pass the
     # fault tones and NOT the stator fundamental, where the observer's own model error lives.
     # The current model is driven by the observer's flux/speed; an observer that "explains" a
@@ -122,6 +130,12 @@ class FTCParams:
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'{prefix}.{key}: must be > 0, got {v!r}')
+        if not (math.isfinite(self.zero_threshold) and self.zero_threshold >= 0):
+            raise ValueError(f'{prefix}.zero_threshold: must be >= 0 A (0: off), '
+                             f'got {self.zero_threshold!r}')
+        if not (math.isfinite(self.isolation_window) and self.isolation_window > 0):
+            raise ValueError(f'{prefix}.isolation_window: must be > 0 s, '
+                             f'got {self.isolation_window!r}')
         if not (math.isfinite(self.arm_delay) and self.arm_delay >= 0):
             raise ValueError(f'{prefix}.arm_delay: must be >= 0 s, got {self.arm_delay!r}')
         if not (math.isfinite(self.gamma_r) and self.gamma_r >= 0):
@@ -244,6 +258,8 @@ class PhasorFaultEstimator:
         return float(post[0]), float(post[1]), float(nxt[0]), float(nxt[1])
 
 
+ISO_PRE_SAMPLES = 100       # samples before detection kept for isolation (20 ms at 200 us)
+ISO_PRE_ZERO = 0.3          # ... when |i_0| is above this fraction of zero_threshold
 IDENT_MAX_WINDOW = 1.0      # s: the refinement uses at most the last second of residual
 IDENT_F_MIN = 2.0           # Hz: below, the offset (DC) state holds it
 IDENT_STATOR_GUARD = 3.0    # Hz: no tone taken within this of the stator frequency
@@ -454,6 +470,12 @@ class FaultTolerance:
 
     def reset(self) -> None:
         self.estimator.reset()
+        self.phase = 0
+        self._iso_n = -1             # samples into the isolation window (-1: not isolating)
+        self._iso_score = [0.0, 0.0, 0.0]
+        self._iso_zero = 0.0
+        self._iso_pre = collections.deque(maxlen=ISO_PRE_SAMPLES)
+        self.count0 = 0
         self._set_kappa(1.0)
         self._sens = (0.0, 0.0)      # d i_model / d kappa (A per unit kappa)
         self.count = 0
@@ -475,7 +497,7 @@ class FaultTolerance:
         a2 = self._a2
         return (a2 * x[2] + c.a3 * w_e * x[3], a2 * x[3] - c.a3 * w_e * x[2])
 
-    def step(self, y_a: float, y_b: float, x_hat, armed: bool = True):
+    def step(self, y_a: float, y_b: float, x_hat, armed: bool = True, y_0: float = 0.0):
         """Advance one sample with the raw measured current y at t_k and the estimate at t_k.
 
         The flux rotates by p*omega*Ts per period (0.056 rad at 140 rad/s, Ts = 200 us): holding
@@ -498,15 +520,25 @@ class FaultTolerance:
         self.residual = abs(r_a) + abs(r_b)                      # eq. 39
         if self.params.gamma_r > 0 and not self.detected:
             self._adapt_kappa(r_a, r_b, x_hat)
+        zthr = self.params.zero_threshold
         if not self.detected:
             self.count = self.count + 1 if (armed and self.residual > self.params.threshold) \
                 else 0
-            self.detected = self.count >= self.params.n_confirm
+            if zthr > 0:
+                self.count0 = self.count0 + 1 if (armed and abs(y_0) > zthr) else 0
+            self.detected = (self.count >= self.params.n_confirm
+                             or self.count0 >= self.params.n_confirm)
+            if self.detected and zthr > 0:
+                self._iso_n = 0
             if self.detected and self.params.auto:
                 self.estimator.start()
+        if zthr > 0 and (self._iso_n >= 0 or not self.detected):
+            self._isolate(y_a, y_b, y_0, m_a, m_b)
         if self.params.auto:
             self.estimator.f_stator = self._stator_frequency(x_hat)
-        active = self.params.enabled and self.detected
+        # while isolating and once a phase sensor is isolated the exosystem correction is off:
+        # the observer stage rebuilds the current from the two healthy sensors instead
+        active = self.params.enabled and self.detected and self._iso_n < 0 and not self.phase
         if sensor:
             fa, fb, na, nb = self.estimator.step(r_a, r_b)
             self.f_hat = (fa, fb)
@@ -528,6 +560,48 @@ class FaultTolerance:
             self._y_prev = (y_a, y_b)
         return self
 
+    def _isolate(self, y_a, y_b, y_0, m_a, m_b) -> None:
+        """Which phase sensor (not in the paper; issue 8). Per phase x, d_x = sensor reading
+        - model phase current (inverse Clarke of the current model; the readings are inverse
+        Clarke of (y_a, y_b) + i_0). A fault on sensor x alone gives d_x = e_x = 3 i_0 and
+        d_y = model error on the two others, so the score of hypothesis x,
+        (d_x - 3 i_0)^2 + sum_{y != x} d_y^2, summed over isolation_window, is smallest for the
+        faulty sensor: the zero sequence says THAT one sensor is wrong and by how much, the
+        model residual says WHICH. If the mean |i_0| stays below zero_threshold / 2 the fault
+        is common to the three sensors (the paper's alpha-beta fault): no phase, the
+        exosystem path."""
+        h = 0.5 * 3.0 ** 0.5
+        r = (y_a - m_a, -0.5 * (y_a - m_a) + h * (y_b - m_b), -0.5 * (y_a - m_a) - h * (y_b - m_b))
+        d = (r[0] + y_0, r[1] + y_0, r[2] + y_0)
+        e = 3.0 * y_0
+        sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+        s3 = [(d[x] - e) ** 2 + sq - d[x] * d[x] for x in range(3)]
+        if self._iso_n < 0:
+            # not detected yet: remember the recent samples that already carry a zero
+            # sequence. The observer starts to explain the measured (faulty) current as soon
+            # as the fault appears, and the current model it drives follows: the phase pattern
+            # fades (fully absorbed, every d_x = i_0 and the hypotheses tie). A fault that
+            # grows from zero (a harmonic, a stuck sensor) is detected late, so its earliest
+            # samples are the informative ones.
+            if abs(y_0) > ISO_PRE_ZERO * self.params.zero_threshold:
+                self._iso_pre.append(s3)
+            else:
+                self._iso_pre.clear()
+            return
+        if self._iso_n == 0:
+            for p in self._iso_pre:
+                for x in range(3):
+                    self._iso_score[x] += p[x]
+        sc = self._iso_score
+        for x in range(3):
+            sc[x] += s3[x]
+        self._iso_zero += abs(y_0)
+        self._iso_n += 1
+        if self._iso_n >= max(1, int(round(self.params.isolation_window / self.Ts))):
+            if self._iso_zero / self._iso_n > 0.5 * self.params.zero_threshold:
+                self.phase = 1 + min(range(3), key=sc.__getitem__)
+            self._iso_n = -1
+
     @property
     def mode(self) -> int:
         """/control/ftc mode (contract.FTC_MODES): 0 monitoring (nothing detected or FTC
@@ -535,11 +609,9 @@ class FaultTolerance:
         3 two-sensor operation (a phase sensor isolated)."""
         if not (self.detected and self.params.enabled):
             return 0
-        if self.phase:
+        if self.phase:     # isolated phase sensor: 0 none, 1-3 = a-c
             return 3
         return 1 if self.params.fault_class == 'sensor' else 2
-
-    phase = 0      # isolated phase sensor: 0 none, 1-3 = a-c
 
     def identified_hz(self, n: int):
         """The first n identified fault frequencies (auto mode), zero-padded."""

@@ -3,11 +3,32 @@ from __future__ import annotations
 
 from imftc_observers.base import make_observer
 
+_S3 = 3.0 ** 0.5
+
+
+def two_sensor_current(i_alpha: float, i_beta: float, i_zero: float, phase: int):
+    """(i_alpha, i_beta) from the two healthy phase sensors when sensor `phase` (1-3 = a-c)
+    is isolated (not in the paper; issue 8). The sensor readings are m_x = inverse Clarke
+    (i_alpha, i_beta) + i_zero; the star connection gives the third current as minus the sum
+    of the two others."""
+    m_a = i_alpha + i_zero
+    m_b = -0.5 * i_alpha + 0.5 * _S3 * i_beta + i_zero
+    m_c = -0.5 * i_alpha - 0.5 * _S3 * i_beta + i_zero
+    if phase == 1:
+        m_a = -(m_b + m_c)
+    elif phase == 2:
+        m_b = -(m_a + m_c)
+    else:
+        m_c = -(m_a + m_b)
+    return m_a, (m_b - m_c) / _S3
+
 
 class ObserverStage:
     """From measured(k), voltage(k-1), ftc(k-1): the /observer/estimate values of step k.
 
-    The FTC record of step k-1 carries the predicted sensor fault for step k (measurement
+    With a phase sensor isolated (FTC record 'phase' != 0) the measurement is rebuilt from the
+    two healthy sensors of THIS sample (two_sensor_current). Otherwise the FTC record of step
+    k-1 carries the predicted sensor fault for step k (measurement
     correction) and the dynamics-fault estimate used over [t_k-1, t_k] (so the observer's model
     matches the eq. 43-compensated plant); both are zero until the FTC has detected a fault.
     """
@@ -20,8 +41,12 @@ class ObserverStage:
     def step(self, meas, volt_prev, ftc_prev):
         o = self.obs
         o.hold_resistance = ftc_prev[1] > 0.5          # FTC 'detected' (Observer docstring)
-        o.step(meas[0] - ftc_prev[4], meas[1] - ftc_prev[5], volt_prev[0], volt_prev[1],
-               ftc_prev[6], ftc_prev[7])
+        phase = int(ftc_prev[11]) if len(ftc_prev) > 11 else 0
+        if phase:
+            y_a, y_b = two_sensor_current(meas[0], meas[1], meas[2], phase)
+        else:
+            y_a, y_b = meas[0] - ftc_prev[4], meas[1] - ftc_prev[5]
+        o.step(y_a, y_b, volt_prev[0], volt_prev[1], ftc_prev[6], ftc_prev[7])
         x = o.x_hat
         return (x[0], x[1], x[2], x[3], x[4], o.i_pred[0], o.i_pred[1])
 

@@ -49,4 +49,7 @@ class InjectorStage:
         t = k * self.Ts
         m_a, m_b = self.inj.measure(t, state[0], state[1])
         f1, f2 = self.f_s(t)
-        return (m_a, m_b, 0.0), self.inj.last_error() + (f1, f2)
+        err = self.inj.last_error()
+        # zero sequence of the three sensors: the true phase currents of the star-connected
+        # machine sum to zero, so (m_a + m_b + m_c)/3 is the mean of the sensor errors
+        return (m_a, m_b, (err[2] + err[3] + err[4]) / 3.0), err + (f1, f2)

@@ -476,10 +476,9 @@ def write_doc(path, cmd, results, ts_results, wall, workers):
 
 
 ISSUE8_RUNS = (
-    ['--cases', 'paper,tones', '--seeds', '1,2,3,4,5'],
     ['--cases', 'mismatch', '--seeds', '1'],
-    ['--cases', 'mismatch', '--seeds', '1', '--noise-scale', '2'],
-    ['--cases', 'phase', '--seeds', '1'],
+    ['--cases', 'phase', '--seeds', '1', '--duration', '14'],
+    ['--cases', 'tones', '--seeds', '1,2,3,4,5'],
 )
 
 
@@ -499,8 +498,9 @@ def append_issue8(path, workers):
             parts += ['## ' + text[0].lstrip('# ')] + [ln.replace('## ', '### ', 1)
                                                        if ln.startswith('## ') else ln
                                                        for ln in text[1:]]
-    with open(path, 'a') as f:
-        f.write('\n'.join(parts) + '\n')
+            with open(path, 'a') as f:      # each case as soon as it is done
+                f.write('\n'.join(parts) + '\n')
+            parts = []
 
 
 def main(argv=None) -> int:
@@ -510,9 +510,9 @@ def main(argv=None) -> int:
     ap.add_argument('--no-ts-check', action='store_true', help='skip the Ts-halving runs')
     ap.add_argument('--keep-bags', default=None, help='keep the MCAP bags in this directory')
     ap.add_argument('--issue8', action='store_true',
-                    help='append the issue 8 evaluation (imftc_bringup.robustness): paper and '
-                         'unknown tones over seeds 1-5, Rs/Rr mismatch (1x and 2x noise) and '
-                         'phase-sensor faults on seed 1')
+                    help='append the issue 8 evaluation (imftc_bringup.robustness): Rs/Rr '
+                         'mismatch and phase-sensor faults (14 s runs) on seed 1, unknown tones '
+                         'over seeds 1-5')
     a = ap.parse_args(argv)
     from imftc_common.scenario import ScenarioError, load
     t0 = time.perf_counter()

@@ -8,7 +8,7 @@ computes from a bag). Each faulty run is measured against a fault-free TWIN run 
 seed (same noise draws, reference and parameter changes): ``fault_dev_rmse`` =
 RMS(omega - omega_twin) after onset, and the FTC's cut of it, 1 - dev(FTC on)/dev(FTC off).
 
-    scripts/robustness.sh [--cases mismatch,tones,paper] [--seeds 1] [--observers lo,ekf]
+    scripts/robustness.sh [--cases mismatch,tones,phase,paper] [--seeds 1] [--observers lo,ekf]
                           [--factors 0.7,1.0,1.5,2.0] [--workers 1] [--duration D]
 
 Cases (ros_ws/scenarios/ holds one file of each, for sim.sh / run_graph.sh):
@@ -21,8 +21,16 @@ Cases (ros_ws/scenarios/ holds one file of each, for sim.sh / run_graph.sh):
 * ``tones``: the paper profile with a harmonic fault of two tones the FTC is not told
   (13 Hz 0.6 A, 41 Hz 0.4 A) and ``ftc.frequencies_hz: auto``; FTC on against off against the
   twin.
+* ``phase``: ONE phase-sensor fault from 12 s instead of the paper's harmonic (offset 0.5 A,
+  gain 0.7, stuck, drop-out to 0, 17 Hz 0.5 A harmonic) on phase a, b or c (16 s runs by
+  default). Checked: the right phase isolated within 50 ms, fault-induced deviation cut.
 * ``paper``: paper.yaml itself (issue 2's figures: detection, false alarm, 12-20 s tracking
   RMSE cut).
+
+The fault-induced deviation cut is 1 - RMS(omega_on - omega_twin) / RMS(omega_off - omega_twin)
+over [T_f, end]; identification: first time after onset from which every tone is identified
+within 2 % to the end (report.identification_time); isolation: first sample with a phase in
+/control/ftc, minus the onset.
 """
 from __future__ import annotations
 
@@ -327,7 +335,7 @@ CASES = {'mismatch': case_mismatch, 'tones': case_tones, 'paper': case_paper,
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='robustness.sh', description=__doc__.splitlines()[0])
-    ap.add_argument('--cases', default='mismatch,tones,paper')
+    ap.add_argument('--cases', default='mismatch,tones,phase,paper')
     ap.add_argument('--seeds', default='1', help='comma-separated, e.g. 1,2,3,4,5')
     ap.add_argument('--observers', default='lo,ekf')
     ap.add_argument('--factors', default=','.join(f'{f:g}' for f in FACTORS))

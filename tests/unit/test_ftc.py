@@ -29,14 +29,15 @@ def harmonic(t):
     return fa, fb
 
 
-def run(params, T, t_fault=math.inf, sensor_scale=0.0, dyn_scale=0.0, noise=0.02, seed=0):
+def run(params, T, t_fault=math.inf, sensor_scale=0.0, dyn_scale=0.0, noise=0.02, seed=0,
+        plant_motor=MOTOR, V=200.0, f=35.0, probe=None):
     """Plant + FTC (with the true state as estimate). Returns per-sample arrays t, residual,
     detected, f_next (2), true sensor fault (2)."""
-    plant = InductionMotor(MOTOR, n_sub=2)
+    plant = InductionMotor(plant_motor, n_sub=2)
     rng = np.random.default_rng(seed)
     ftc = FaultTolerance(params, TS, COEF)
     n = int(round(T / TS))
-    V, w = 200.0, 2 * math.pi * 35.0
+    w = 2 * math.pi * f
     x = [0.0] * 6
     out = []
     started = False
@@ -48,7 +49,8 @@ def run(params, T, t_fault=math.inf, sensor_scale=0.0, dyn_scale=0.0, noise=0.02
             yb = x[1] + sensor_scale * fb + noise * rng.standard_normal()
             ftc.step(ya, yb, x[:5])
             out.append((t, ftc.residual, float(ftc.detected), ftc.f_next[0], ftc.f_next[1],
-                        sensor_scale * fa, sensor_scale * fb))
+                        sensor_scale * fa, sensor_scale * fb)
+                       + ((probe(ftc),) if probe else ()))
         ua, ub = V * math.cos(w * t), V * math.sin(w * t)
         u_a, u_b = ua + ftc.u_ad[0], ub + ftc.u_ad[1]
         if t >= T0:
@@ -182,3 +184,214 @@ def test_phasor_estimator_reconstructs_eq7_fault():
 def test_phasor_flag_validated():
     with pytest.raises(ValueError):
         FTCParams(phasor=1).validate()
+
+
+def test_model_resistance_adaptation_removes_the_mismatch_residual():
+    """Plant Rs = Rr x 1.8, FTC model nominal, open loop 60 V / 8 Hz (low speed, where the Rs
+    drop is a large part of the voltage), true flux/speed as the estimate. Nominal model
+    (gamma_r = 0): the residual exceeds the 0.3 A threshold (false alarm). gamma_r = 100 1/s:
+    kappa reaches 1.8 within 5 % and the residual stays at noise level (< 0.2 A) from 0.3 s
+    after the start of the model, no detection."""
+    hot = MotorParams(Rs=1.8 * MOTOR.Rs, Rr=1.8 * MOTOR.Rr)
+    kw = dict(T=1.6, plant_motor=hot, V=60.0, f=8.0, probe=lambda f: f.kappa)
+    R0 = run(FTCParams(q=1e-6), **kw)
+    assert R0[:, 1].max() > 0.3
+    R = run(FTCParams(q=1e-6, gamma_r=100.0), **kw)
+    late = R[:, 0] > T0 + 0.3
+    assert R[late, 1].max() < 0.2
+    assert R[:, 2].max() == 0.0
+    assert R[-1, 7] == pytest.approx(1.8, rel=0.05)
+
+
+def test_model_resistance_frozen_at_detection():
+    """After detection the residual holds the fault: kappa must not move any more."""
+    R = run(FTCParams(q=1e-6, gamma_r=100.0, frequencies_hz=(15.0, 35.0)), T=1.5,
+            t_fault=1.0, sensor_scale=1.0, probe=lambda f: f.kappa)
+    det = R[:, 2] > 0.5
+    assert det.any()
+    assert np.all(R[det, 7] == R[np.argmax(det), 7])
+
+
+def test_arm_delay_and_gamma_r_validated():
+    for kw, key in (({'gamma_r': -1.0}, 'gamma_r'), ({'arm_delay': -0.1}, 'arm_delay')):
+        with pytest.raises(ValueError, match=key):
+            FTCParams(**kw).validate()
+
+
+def test_detection_waits_for_the_armed_flag():
+    """FaultTolerance.step(armed=False) never counts towards detection (the controller arms it
+    arm_delay after the flux reference settles); the residual is still computed."""
+    ftc = FaultTolerance(FTCParams(q=1e-6), TS, COEF)
+    x = [0.0] * 5
+    for _ in range(20):
+        ftc.step(5.0, 5.0, x, armed=False)
+        ftc.hold(x, 0.0, 0.0)
+    assert ftc.residual > 0.3 and not ftc.detected
+    for _ in range(5):
+        ftc.step(5.0, 5.0, x)
+        ftc.hold(x, 0.0, 0.0)
+    assert ftc.detected
+
+
+# --------------------------------------------------------------------------------------------
+# frequencies_hz: auto (issue 8)
+# --------------------------------------------------------------------------------------------
+def _tones_record(n, tones, noise=0.02, stator=None, seed=0):
+    t = np.arange(n) * TS
+    rng = np.random.default_rng(seed)
+    z = np.zeros(n, complex)
+    for f, A, ph in tones:            # eq. 7: f_a = A sin, f_b = A cos (negative sequence)
+        z += A * (np.sin(2 * np.pi * f * t + ph) + 1j * np.cos(2 * np.pi * f * t + ph))
+    if stator is not None:            # the observer's model error at the stator frequency
+        z += 0.08 * np.exp(1j * 2 * np.pi * stator * t)
+    return z + noise * (rng.standard_normal(n) + 1j * rng.standard_normal(n))
+
+
+def test_identify_tones_two_unknown_tones():
+    """0.25 s of residual with 13 Hz 0.6 A + 41 Hz 0.4 A, 0.02 A noise and a 0.08 A model error
+    at the stator frequency (25.5 Hz): both tones within 0.2 % (the issue asks 2 %), amplitudes
+    within 2 %, the stator-frequency line not taken (guard band, and below tone_min_amplitude)."""
+    from imftc_control.ftc import identify_tones
+    z = _tones_record(1250, ((13.0, 0.6, 0.0), (41.0, 0.4, 0.5)), stator=25.5)
+    got = sorted(identify_tones(z, TS, 3, 0.1, 25.5))
+    assert len(got) == 2
+    for (f, a), (f0, a0) in zip(got, ((13.0, 0.6), (41.0, 0.4))):
+        assert f == pytest.approx(f0, rel=2e-3)
+        assert a == pytest.approx(a0, rel=2e-2)
+    assert len(identify_tones(z, TS, 1, 0.1, 25.5)) == 1      # max_tones respected
+    assert identify_tones(_tones_record(1250, ()), TS, 2, 0.1) == []   # noise only: nothing
+
+
+def test_identify_tones_single_phase_harmonic_counts_once():
+    """A phase-a sensor harmonic is alpha only: both sequences at +-17 Hz, one tone of
+    amplitude A/2 per sequence, reported once."""
+    from imftc_control.ftc import identify_tones
+    t = np.arange(2500) * TS
+    got = identify_tones(0.5 * np.sin(2 * np.pi * 17.0 * t) + 0j, TS, 2, 0.1)
+    assert len(got) == 1 and got[0][0] == pytest.approx(17.0, rel=1e-3)
+
+
+def test_auto_estimator_reconstructs_unknown_tones():
+    """The FTC in auto mode on the open-loop plant (true state as estimate): 13 + 41 Hz fault at
+    1.0 s, detected within 2 ms, frequencies identified within 2 % 0.25 s later, and after 1.5 s
+    the predicted fault reconstructs it to the noise level (rms error < 0.05 A of 1 A peak)."""
+    global TONES
+    saved = TONES
+    TONES = ((13.0, 0.6, 0.0), (41.0, 0.4, 0.5))
+    try:
+        p = FTCParams(q=1e-6, frequencies_hz='auto', max_tones=2)
+        ftc_ref = []
+        R = run(p, T=2.6, t_fault=1.0, sensor_scale=1.0,
+                probe=lambda f: ftc_ref.append(f) or f.identified_hz(2)[0])
+        f_obj = ftc_ref[-1]
+    finally:
+        TONES = saved
+    t = R[:, 0]
+    t_det = t[np.argmax(R[:, 2] > 0.5)]
+    assert 1.0 <= t_det < 1.002
+    ident = t[np.argmax(R[:, 7] > 0)]
+    assert ident <= t_det + 0.25 + 2 * TS
+    assert f_obj.identified_hz(2) == pytest.approx((13.0, 41.0), rel=0.02)
+    last = t > 2.3
+    err = np.hypot(R[last, 3] - R[last, 5], R[last, 4] - R[last, 6])
+    assert math.sqrt(np.mean(err ** 2)) < 0.05
+    assert f_obj.mode == 1
+
+
+@pytest.mark.parametrize('kw, key', [
+    (dict(frequencies_hz='auto', max_tones=0), 'ftc.max_tones'),
+    (dict(frequencies_hz='tones'), 'ftc.frequencies_hz'),
+    (dict(frequencies_hz='auto', phasor=True), 'ftc.phasor'),
+    (dict(frequencies_hz='auto', ident_window=0.0), 'ftc.ident_window'),
+    (dict(threshold=0.0), 'ftc.threshold'),
+    (dict(threshold=-0.3), 'ftc.threshold'),
+])
+def test_bad_auto_configuration_names_the_key(kw, key):
+    with pytest.raises(ValueError, match=key.replace('.', r'\.')):
+        FTCParams(**kw).validate()
+
+
+# --------------------------------------------------------------------------------------------
+# phase-sensor faults: zero sequence + model residual isolation (issue 8)
+# --------------------------------------------------------------------------------------------
+def _phase_run(kind, phase, T=1.3, t_fault=1.0, noise=0.02, seed=1):
+    """Open-loop plant (200 V / 35 Hz), three phase sensors with noise, ONE faulty from
+    t_fault; the FTC gets (i_alpha, i_beta, i_0) as the injector publishes them and the true
+    state as estimate. Returns (t_detected, t_isolated, phase, mode)."""
+    from imftc_plant.motor import clarke, inverse_clarke
+    plant = InductionMotor(MOTOR, n_sub=2)
+    rng = np.random.default_rng(seed)
+    ftc = FaultTolerance(FTCParams(q=1e-6, zero_threshold=0.1), TS, COEF)
+    w = 2 * math.pi * 35.0
+    x = [0.0] * 6
+    started, stuck = False, None
+    t_det = t_iso = None
+    j = 'abc'.index(phase)
+    for k in range(int(round(T / TS))):
+        t = k * TS
+        if started:
+            m = [v + noise * rng.standard_normal() for v in inverse_clarke(x[0], x[1])]
+            if t >= t_fault:
+                if kind == 'offset':
+                    m[j] += 0.5
+                elif kind == 'gain':
+                    m[j] *= 0.7
+                elif kind == 'stuck':
+                    stuck = m[j] if stuck is None else stuck
+                    m[j] = stuck
+                elif kind == 'dropout':
+                    m[j] = 0.0
+                else:
+                    m[j] += 0.5 * math.sin(2 * math.pi * 17.0 * t)
+            ya, yb = clarke(*m)
+            ftc.step(ya, yb, x[:5], True, sum(m) / 3.0)
+            if ftc.detected and t_det is None:
+                t_det = t
+            if ftc.phase and t_iso is None:
+                t_iso = t
+        ua, ub = 200.0 * math.cos(w * t), 200.0 * math.sin(w * t)
+        if t >= T0:
+            if not started:
+                ftc.i_model = (x[0], x[1])
+                started = True
+            ftc.hold(x[:5], ua, ub)
+        x = list(plant.step(ua, ub, 0.0, TS))
+    return t_det, t_iso, ftc.phase, ftc.mode
+
+
+@pytest.mark.parametrize('kind', ['offset', 'gain', 'stuck', 'dropout', 'harmonic'])
+@pytest.mark.parametrize('phase', ['a', 'b', 'c'])
+def test_phase_sensor_fault_isolated(kind, phase):
+    """Each fault type on each phase: no detection before the fault, the right phase isolated
+    within 50 ms of the onset (the issue's bound), two-sensor mode (3)."""
+    t_det, t_iso, ph, mode = _phase_run(kind, phase)
+    assert t_det is not None and t_det >= 1.0
+    assert t_iso is not None and t_iso - 1.0 <= 0.050
+    assert ph == 'abc'.index(phase) + 1 and mode == 3
+
+
+def test_no_fault_no_phase_detection_with_twice_the_noise():
+    t_det, t_iso, ph, mode = _phase_run('none', 'a', T=1.6, t_fault=math.inf, noise=0.04)
+    assert t_det is None and ph == 0 and mode == 0
+
+
+def test_alpha_beta_fault_is_not_a_phase_fault():
+    """The paper's alpha-beta harmonic has no zero sequence: detected by the model residual,
+    no phase isolated, exosystem mode (1) after the isolation window."""
+    R = run(FTCParams(q=1e-6, frequencies_hz=(15.0, 35.0), zero_threshold=0.1), T=1.2,
+            t_fault=1.0, sensor_scale=1.0, probe=lambda f: f.mode * 10 + f.phase)
+    assert R[-1, 7] == 10
+
+
+def test_two_sensor_current_drops_the_faulty_sensor():
+    """Readings m = true + a 0.7 A error on sensor x: the rebuilt (i_alpha, i_beta) equal the
+    true ones exactly (to rounding), for each x."""
+    from imftc_observers.stages import two_sensor_current
+    from imftc_plant.motor import clarke, inverse_clarke
+    true = (1.3, -0.4)
+    for x in range(3):
+        m = list(inverse_clarke(*true))
+        m[x] += 0.7
+        ya, yb = clarke(*m)
+        got = two_sensor_current(ya, yb, sum(m) / 3.0, x + 1)
+        assert got == pytest.approx(true, abs=1e-12)

@@ -59,7 +59,9 @@ MOTOR_STATE = Topic(
     'true plant state at t_k [A, A, Wb, Wb, rad/s, rad, N.m] and Rs, Rr over [t_k, t_k+Ts]')
 CURRENT_MEASURED = Topic(
     '/motor/current_measured', 'geometry_msgs/msg/Vector3Stamped', 'vector3',
-    ('i_alpha', 'i_beta', 'unused'), 'measured stator current at t_k (x = alpha, y = beta) [A]')
+    ('i_alpha', 'i_beta', 'i_zero'),
+    'measured stator current at t_k (x = alpha, y = beta) and the zero sequence of the three '
+    'phase sensors (m_a + m_b + m_c)/3 (z; 0 for a healthy star-connected machine) [A]')
 FAULT_TRUTH = Topic(
     '/fault/truth', 'sensor_msgs/msg/JointState', 'joint_state',
     ('e_alpha', 'e_beta', 'e_a', 'e_b', 'e_c', 'f_s1', 'f_s2'),
@@ -75,9 +77,14 @@ VOLTAGE = Topic(
 FTC = Topic(
     '/control/ftc', 'sensor_msgs/msg/JointState', 'joint_state',
     ('residual', 'detected', 'f_hat_alpha', 'f_hat_beta', 'f_next_alpha', 'f_next_beta',
-     'd_next_alpha', 'd_next_beta', 'u_ad_alpha', 'u_ad_beta'),
+     'd_next_alpha', 'd_next_beta', 'u_ad_alpha', 'u_ad_beta', 'mode', 'phase',
+     'f1_hz', 'f2_hz', 'f3_hz', 'f4_hz'),
     'eq. 39 residual, latched detection, sensor-fault estimate at t_k and predicted for '
-    't_k+1 [A], dynamics-fault estimate for the next period [A/s], eq. 43 voltage [V]')
+    't_k+1 [A], dynamics-fault estimate for the next period [A/s], eq. 43 voltage [V]; '
+    'mode (FTC_MODES index), isolated phase (0 none, 1-3 = a-c), identified fault '
+    'frequencies [Hz] (ftc.frequencies_hz: auto; 0 = none)')
+# /control/ftc 'mode' values
+FTC_MODES = ('monitoring', 'sensor_exosystem', 'dynamics_compensation', 'two_sensors')
 REFERENCE = Topic(
     '/reference', 'sensor_msgs/msg/JointState', 'joint_state',
     ('omega_ref', 'd_omega_ref', 'dd_omega_ref', 'phi_ref', 'd_phi_ref', 'dd_phi_ref'),

@@ -10,6 +10,8 @@ import math
 from imftc_control.ftc import FaultTolerance, FTCParams
 from imftc_control.iolc import IOLC, IOLCParams, limit_voltage
 
+N_FTC_FIELDS = 16   # contract.FTC.fields (this core module does not import the ROS contract)
+
 
 class DriveController:
     """IOLC on the observer's estimate, with the FTC's eq. 43 voltage added and limited.
@@ -22,11 +24,15 @@ class DriveController:
         self.iolc = IOLC(motor, Ts, iolc)
         self.ftc = FaultTolerance(ftc, Ts, motor.coefficients())
         self.u_max = iolc.Vdc / math.sqrt(3.0)
+        self._arm_steps = int(round(ftc.arm_delay / Ts))
+        self._settled = 0            # steps with a constant, non-zero flux reference
 
     def step(self, x_hat, i_pred, y, ref):
         """x_hat: 5 estimated states at t_k; i_pred: the observer's a-priori current (recorded,
         not used: see FaultTolerance); y: raw measured current."""
-        ftc = self.ftc.step(y[0], y[1], x_hat)
+        # ref = (omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref)
+        self._settled = self._settled + 1 if (ref[4] == 0.0 and ref[3] > 0.0) else 0
+        ftc = self.ftc.step(y[0], y[1], x_hat, self._settled > self._arm_steps, y[2])
         u_a, u_b = self.iolc.step(x_hat, ref)
         u_a, u_b, _ = limit_voltage(u_a + ftc.u_ad[0], u_b + ftc.u_ad[1], self.u_max)
         ftc.hold(x_hat, u_a, u_b)
@@ -36,7 +42,8 @@ class DriveController:
         """Values of the /control/ftc message, in contract.FTC.fields order."""
         f = self.ftc
         return (f.residual, 1.0 if f.detected else 0.0, f.f_hat[0], f.f_hat[1],
-                f.f_next[0], f.f_next[1], f.d_next[0], f.d_next[1], f.u_ad[0], f.u_ad[1])
+                f.f_next[0], f.f_next[1], f.d_next[0], f.d_next[1], f.u_ad[0], f.u_ad[1],
+                float(f.mode), float(f.phase if f.params.enabled else 0)) + f.identified_hz(4)
 
 
 class OpenLoopSource:
@@ -57,7 +64,7 @@ class OpenLoopSource:
         return self.A * math.cos(self.w * t), self.A * math.sin(self.w * t)
 
     def ftc_values(self):
-        return (0.0,) * 10
+        return (0.0,) * N_FTC_FIELDS
 
 
 def make_controller(scn, Ts: float, ftc_enabled: bool = True):

@@ -209,6 +209,38 @@ def test_non_finite_refused(topic, bad):
             C.decode_checked(topic, dec, data)
 
 
+@pytest.mark.parametrize('topic', [C.VOLTAGE, C.ESTIMATE, C.FTC, C.EV_STATE],
+                         ids=lambda t: t.name)
+@pytest.mark.parametrize('bad, why', [
+    ((float('inf'), -float('inf')), 'field .* is inf'),      # math.fsum: ValueError
+    ((-float('inf'), float('inf')), 'field .* is -inf'),
+    ((float('nan'), float('inf')), 'field .* is nan'),
+    ((1e308, 1e308), 'values overflow'),                      # math.fsum: OverflowError
+    ((-1e308, -1e308), 'values overflow'),
+    ((1.7e308, 1.7e308), 'values overflow'),
+])
+def test_non_finite_sums_refused_as_contract_errors(topic, bad, why):
+    # A payload whose fsum raises (instead of returning inf/nan) must still be a ContractError:
+    # the lockstep refuses and logs ContractErrors, any other exception kills the node.
+    values = (*bad, *[1.0] * (len(topic.fields) - 2))
+    with pytest.raises(C.ContractError, match=f'^{topic.name}: {why}'):
+        C.decode_checked(topic, C.codec(topic), _payload(topic, values))
+
+
+def test_stamp_of_short_payload_is_a_contract_error():
+    assert C.stamp_of(_payload(C.ESTIMATE, None, 'lo')) == 1_234_000_000
+    for bad in (b'', C.CDR_HEADER, C.CDR_HEADER + b'\x01' * 7):
+        with pytest.raises(C.ContractError, match='too short for a stamp'):
+            C.stamp_of(bad)
+
+
+def test_large_finite_values_that_do_not_overflow_are_accepted():
+    # the refusal is about overflow, not size: 1e308 and -1e308 in one message sum to 0
+    values = (1e308, -1e308, 0.0)
+    assert C.decode_checked(C.VOLTAGE, C.codec(C.VOLTAGE), _payload(C.VOLTAGE, values))[1] \
+        == values
+
+
 def test_topic_table_is_consistent():
     names = [t.name for t in C.ALL_TOPICS]
     assert len(set(names)) == len(names)

@@ -148,8 +148,14 @@ _STAMP = struct.Struct('<iI')
 
 
 def stamp_of(data: bytes) -> int:
-    """The header stamp (ns) of any contract payload: every type starts with it."""
-    sec, nsec = _STAMP.unpack_from(data, 4)
+    """The header stamp (ns) of any contract payload: every type starts with it.
+
+    A payload too short to hold one is a ContractError (struct.error is not a ValueError: the
+    recorder, which checks only the envelope, would die of it)."""
+    try:
+        sec, nsec = _STAMP.unpack_from(data, 4)
+    except struct.error:
+        raise ContractError(f'payload of {len(data)} bytes is too short for a stamp') from None
     return sec * NS_PER_S + nsec
 
 
@@ -317,10 +323,17 @@ def check_finite(topic: Topic, values) -> None:
     """Refuse NaN/inf: a non-finite value must never reach a core object.
 
     One fsum per message: it is non-finite iff some value is (or the sum overflows, which no
-    physical value of this drive comes near); only then is the culprit looked for.
+    physical value of this drive comes near); only then is the culprit looked for. fsum does
+    not return inf/nan for those: it raises ValueError for inf + -inf and OverflowError when a
+    partial sum overflows ([1e308, 1e308]); both mean "not finite" here and must become a
+    ContractError (the lockstep refuses and logs ContractErrors; anything else kills the node).
+    The try costs nothing on the valid path (zero-cost exceptions, Python 3.11).
     """
-    if math.isfinite(math.fsum(values)):
-        return
+    try:
+        if math.isfinite(math.fsum(values)):
+            return
+    except (ValueError, OverflowError):
+        pass
     for name, v in zip(topic.fields, values):
         if not math.isfinite(v):
             raise ContractError(f'{topic.name}: field {name} is {v!r}')

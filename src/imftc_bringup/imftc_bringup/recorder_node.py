@@ -53,7 +53,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
 
         def make_cb(topic):
             name = topic.name
-            size = C.codec(topic).size if topic is not C.ESTIMATE else None
+            size = C.codec(topic).size   # the estimate too: every frame_id has one size
 
             def cb(data):
                 # The recorder keeps what was published (consumers validate values); it only

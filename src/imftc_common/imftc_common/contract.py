@@ -159,6 +159,11 @@ def stamp_of(data: bytes) -> int:
     return sec * NS_PER_S + nsec
 
 
+def _bad_header(data: bytes) -> ContractError:
+    return ContractError(f'encapsulation header {bytes(data[:4]).hex()} '
+                         f'(expected {CDR_HEADER.hex()}: CDR little-endian)')
+
+
 class JointStateCodec:
     """Encoder/decoder for one JointState layout (fixed names, fixed frame_id)."""
 
@@ -196,9 +201,11 @@ class JointStateCodec:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
         start = 12
         end = start + len(self._prefix)
-        if data[:4] != CDR_HEADER or data[start:end] != self._prefix:
+        if data[start:end] != self._prefix:
             raise ContractError(f'field names/frame_id differ from {self.fields} '
                                 f'(frame_id {self.frame_id!r})')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
         values = self._values.unpack_from(data, end)
         sec, nsec = self._stamp.unpack_from(data, 4)
         return stamp_to_ns(sec, nsec), values
@@ -210,6 +217,10 @@ class JointStateAnyFrame:
     def __init__(self, fields, frame_ids):
         self.codecs = {f: JointStateCodec(fields, f) for f in frame_ids}
         self.fields = tuple(fields)
+        sizes = {c.size for c in self.codecs.values()}
+        # the payload size when every frame_id gives the same one ('lo', 'ekf': both strings
+        # pad to 8 bytes), so that an envelope check needs no frame_id; None otherwise
+        self.size = sizes.pop() if len(sizes) == 1 else None
 
     def encoder(self, frame_id: str) -> JointStateCodec:
         return self.codecs[frame_id]
@@ -249,8 +260,10 @@ class Vector3StampedCodec:
     def decode(self, data: bytes):
         if len(data) != self.size:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
-        if data[:4] != CDR_HEADER or data[12:12 + len(self._prefix)] != self._prefix:
-            raise ContractError('unexpected header/frame_id')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
+        if data[12:12 + len(self._prefix)] != self._prefix:
+            raise ContractError('unexpected frame_id (must be empty)')
         sec, nsec = self._stamp.unpack_from(data, 4)
         return stamp_to_ns(sec, nsec), self._values.unpack_from(data, 12 + len(self._prefix))
 
@@ -274,8 +287,10 @@ class WrenchTorqueZCodec:
     def decode(self, data: bytes):
         if len(data) != self.size:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
-        if data[:4] != CDR_HEADER or data[12:12 + len(self._prefix)] != self._prefix:
-            raise ContractError('unexpected header/frame_id')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
+        if data[12:12 + len(self._prefix)] != self._prefix:
+            raise ContractError('unexpected frame_id (must be empty)')
         sec, nsec = self._stamp.unpack_from(data, 4)
         v = self._values.unpack_from(data, 12 + len(self._prefix))
         if any(v[:5]):
@@ -297,8 +312,10 @@ class ClockCodec:
         return CDR_HEADER + self._stamp.pack(sec, nsec)
 
     def decode(self, data: bytes):
-        if len(data) != self.size or data[:4] != CDR_HEADER:
+        if len(data) != self.size:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
         sec, nsec = self._stamp.unpack_from(data, 4)
         t = stamp_to_ns(sec, nsec)
         return t, (t / NS_PER_S,)

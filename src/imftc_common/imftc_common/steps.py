@@ -34,6 +34,9 @@ class StepWriter:
         self.order = {t.name: i for i, t in enumerate(self.topics)}
         for t in self.topics:
             writer.add_topic(t.name, t.type_name)
+        # a run's bag holds steps 0..N: a message stamped later is refused, not kept as an
+        # incomplete step that flush_all would write into the bag
+        self.last_k = scenario.run.n_steps if scenario is not None else None
         self.pending = {}          # k -> [payload or None per topic]
         self.next_k = 0            # first step not yet written
         self.written_steps = 0
@@ -50,6 +53,8 @@ class StepWriter:
         k = self.step_of(stamp_ns)
         if k < self.next_k:
             raise ValueError(f'{topic}: step {k} arrived after it was written (duplicate?)')
+        if self.last_k is not None and k > self.last_k:
+            raise ValueError(f"{topic}: step {k} is after the run's last step {self.last_k}")
         slot = self.pending.get(k)
         if slot is None:
             slot = self.pending[k] = [None] * len(self.topics)

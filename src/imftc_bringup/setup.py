@@ -23,6 +23,7 @@ setup(
             'replayer_node = imftc_bringup.replayer_node:main',
             'swap_observer = imftc_bringup.swap:main',
             'report = imftc_bringup.report:main',
+            'bag_recover = imftc_bringup.bag_recover:main',
         ],
     },
 )

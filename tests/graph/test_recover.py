@@ -1,0 +1,83 @@
+"""A recorder killed mid-run leaves a bag that bag_recover finalises (issue 10, item 3)."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+from conftest import SMOKE, plant_progress, script, wait_until
+
+from bagcheck import read_with_all_readers
+from imftc_common import contract as C
+from imftc_common.bag import BagError, BagReader
+
+N_SMOKE = 5000
+
+
+def graph_node_pid(name: str, out) -> int:
+    """PID of graph node `name` of the run writing `out` (its command line names both)."""
+    for pid in os.listdir('/proc'):
+        if not pid.isdigit():
+            continue
+        try:
+            cmd = open(f'/proc/{pid}/cmdline', 'rb').read().split(b'\0')
+        except OSError:
+            continue
+        args = [a.decode(errors='replace') for a in cmd]
+        if f'__node:={name}' in args and any(str(out.with_suffix('')) in a for a in args):
+            return int(pid)
+    raise AssertionError(f'no process for node {name} of {out}')
+
+
+def sim_steps(observer='ekf'):
+    from imftc_bringup.sim import simulate
+    from imftc_common.scenario import load
+    steps = []
+    simulate(load(str(SMOKE)), observer, True, sink=lambda k, p: steps.append(p))
+    return steps
+
+
+def test_recorder_sigkill_then_bag_recover(procs, tmp_path, bad_inputs):
+    bag = tmp_path / 'killed.mcap'
+    env = dict(procs.env, IMFTC_PROGRESS_PERIOD='0.2')
+    # paced (5 s for the 1 s scenario) so that the kill lands mid-run on a loaded machine
+    g = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
+                                  '--observer', 'ekf', '--out', bag, '--realtime', '0.2'],
+                    env=env)
+    plant_log = bag.with_suffix('.logs') / 'plant.log'
+    wait_until(lambda: plant_progress(plant_log) > 0.5, 120, 'the run to reach t = 0.5 s')
+    published = round(plant_progress(plant_log) / 2e-4)   # steps the plant had published
+    os.kill(graph_node_pid('recorder', bag), signal.SIGKILL)
+    t0 = time.monotonic()
+    rc = g.wait(timeout=30)
+    assert time.monotonic() - t0 < 2.0 and rc != 0
+    assert "node 'recorder' exited with code 137" in g.text(), g.text()
+    try:
+        BagReader(bag)
+        raise AssertionError('the killed recorder left a finalised bag')
+    except BagError as e:
+        assert 'truncated' in str(e)
+    fixed = tmp_path / 'fixed.mcap'
+    r = subprocess.run(['bash', script('bag_recover.sh'), str(bag), '--out', str(fixed)],
+                       env=procs.env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    k = int(r.stdout.split(' complete steps')[0].rsplit(' ', 1)[1])
+    # every message of steps 0..k-1 is there and equals the simulator's, topic by topic
+    steps = sim_steps()
+    got = [m for m in BagReader(fixed).messages() if m[2] < k * 200_000]
+    want = [(t.name, t.type_name, j * 200_000, steps[j][i])
+            for j in range(k) for i, t in enumerate(C.ALL_TOPICS)]
+    assert got == want
+    assert len(read_with_all_readers(fixed)) >= k * len(C.ALL_TOPICS)
+    share = k / published
+    print(f'recorder SIGKILL at >= {published} published steps: {k} complete steps recovered '
+          f'({100 * share:.0f} %)')
+    # the recorder writes 768 KiB (uncompressed) chunks, ~530 steps of this bag: what is lost
+    # is at most the chunk in memory, so at least `published - 530` steps come back
+    assert k >= published - 600 and k > 0
+    bad_inputs.add('signal', 'SIGKILL of the recorder mid-run (smoke run, '
+                   f'{published} steps published)',
+                   'run_graph: one line naming the recorder (exit 137), all nodes stopped, exit '
+                   f'1; the bag is unreadable until bag_recover, which returns {k} complete '
+                   'steps equal to the simulator\'s and opens in rosbags/mcap/mcap-ros2')

@@ -560,7 +560,8 @@ class BagWriter:
         try:
             self._append(MCAP_MAGIC + _record_bytes(Header(profile='ros2', library=library)))
         except BaseException:
-            os.close(self._fd)
+            if self._fd is not None:     # (a refused write has closed it already)
+                os.close(self._fd)
             self._fd = None
             self._closed = True
             raise
@@ -583,13 +584,39 @@ class BagWriter:
         pos, crc = self._fpos
         view = memoryview(blob)
         off = pos
-        while view:
-            n = os.pwrite(self._fd, view, off)
-            view = view[n:]
-            off += n
-        if self._fsync:
-            os.fsync(self._fd)
+        try:
+            while view:
+                n = os.pwrite(self._fd, view, off)
+                view = view[n:]
+                off += n
+            if self._fsync:
+                os.fsync(self._fd)
+        except OSError as e:
+            self._fail_write(pos, e)
         self._fpos = (off, zlib.crc32(blob, crc))
+
+    def _fail_write(self, pos: int, err: OSError) -> None:
+        """A write the file system refused (disk full, I/O error): give up the file, cleanly.
+
+        The partial record is cut off (ftruncate needs no space) so that the file ends after its
+        last complete record, every chunk written before stays readable by a stream reader, and
+        ``scripts/bag_recover.sh`` can finalise it; the writer is closed (later write() calls
+        raise, close() does nothing) and the error names the file.
+        """
+        try:
+            os.ftruncate(self._fd, pos)
+        except OSError:
+            pass
+        fd, self._fd = self._fd, None
+        self._closed = True
+        self._pending = None
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+        raise BagError(f'{self.path}: write failed at byte {pos} ({err.strerror}); the file '
+                       'keeps every chunk written before it (scripts/bag_recover.sh finalises '
+                       'it)') from None
 
     def _recover(self) -> None:
         """Undo a file append that an exception interrupted (see _finish_chunk / add_topic)."""

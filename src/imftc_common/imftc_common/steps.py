@@ -93,8 +93,11 @@ class StepWriter:
         """At the end (or on abort): write what is left, step by step, topic order kept.
 
         Returns the number of incomplete steps written (0 on a clean run). Nothing received is
-        dropped: an aborted run's bag holds every message the recorder got.
+        dropped: an aborted run's bag holds every message the recorder got, unless the writer
+        has failed (disk full: BagWriter closed itself, and nothing more can be written).
         """
+        if getattr(self.writer, 'closed', False):
+            return 0
         self._flush_complete()
         partial = 0
         for k in sorted(self.pending):

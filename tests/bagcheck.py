@@ -19,3 +19,12 @@ def read_with_all_readers(path):
         assert summary is not None and summary.statistics is not None   # finalised
     assert sorted(a) == sorted(b), 'rosbags and mcap disagree'
     return b
+
+
+def sim_steps(scenario, observer='ekf'):
+    """The simulator's payloads of `scenario`, one tuple per step (contract topic order)."""
+    from imftc_bringup.sim import simulate
+    from imftc_common.scenario import load
+    steps = []
+    simulate(load(str(scenario)), observer, True, sink=lambda k, p: steps.append(p))
+    return steps

@@ -26,7 +26,11 @@ class _BadInputs:
         self.nodeid = nodeid
 
     def add(self, kind: str, what: str, response: str) -> None:
-        _BAD_INPUT_ROWS.append((kind, what, response, self.nodeid))
+        import re
+        tmp = re.compile(r'/tmp/pytest-of-[^/]+/pytest-\d+/[^/ ]+')  # a test's own directory
+        def clean(text):
+            return tmp.sub('<tmp>', text).replace(str(ROOT) + '/', '')
+        _BAD_INPUT_ROWS.append((kind, clean(what), clean(response), self.nodeid))
 
 
 @pytest.fixture

@@ -14,10 +14,9 @@ import pytest
 
 from conftest import SMOKE, script
 
-from bagcheck import read_with_all_readers
+from bagcheck import read_with_all_readers, sim_steps
 from imftc_common import contract as C
 from imftc_common.bag import BagReader
-from test_recover import sim_steps
 
 TS_NS = 200_000
 
@@ -87,7 +86,7 @@ def test_disk_full_while_recording(procs, tmp_path, bad_inputs):
                            env=procs.env, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr
         assert f'{k_file} complete steps' in r.stdout, r.stdout
-        steps = sim_steps()
+        steps = sim_steps(SMOKE)
         got = [m for m in BagReader(fixed).messages() if m[2] < k_file * TS_NS]
         assert got == [(t.name, t.type_name, j * TS_NS, steps[j][i])
                        for j in range(k_file) for i, t in enumerate(C.ALL_TOPICS)]

@@ -18,7 +18,7 @@ if not os.environ.get('AMENT_PREFIX_PATH') and os.path.isdir(
 pytest.importorskip('rosbags')
 pytest.importorskip('mcap_ros2')
 
-from bagcheck import read_with_all_readers  # noqa: E402
+from bagcheck import read_with_all_readers, sim_steps  # noqa: E402
 
 from imftc_bringup import bag_recover  # noqa: E402
 from imftc_common import contract as C  # noqa: E402
@@ -33,10 +33,8 @@ SMOKE = ROOT / 'ros_ws' / 'scenarios' / 'smoke.yaml'
 @pytest.fixture(scope='module')
 def sim(tmp_path_factory):
     """The simulator's smoke bag (EKF) and its payloads per step."""
-    from imftc_bringup.sim import simulate
     scn = load(str(SMOKE))
-    steps = []
-    simulate(scn, 'ekf', True, sink=lambda k, p: steps.append(p))
+    steps = sim_steps(SMOKE)
     path = tmp_path_factory.mktemp('rec') / 'sim.mcap'
     first_k_bag(path, scn, steps, len(steps))
     return scn, steps, path

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from conftest import SMOKE, node_exe, plant_progress, script, wait_until
+from conftest import SMOKE, group_log, node_exe, plant_progress, script, wait_until
 
 from imftc_common.bag import BagReader
 
@@ -60,6 +60,7 @@ def test_malformed_scenario_file_in_the_graph(procs, tmp_path, bad_inputs):
                         'lo', '--out', str(tmp_path / 'x.mcap')], env=procs.env,
                        capture_output=True, text=True, timeout=120)
     line = [ln for ln in r.stderr.splitlines() if 'exited with code 2' in ln]
+    # (one process holding every node by default: the line names them all)
     assert r.returncode == 1 and len(line) == 1, r.stderr
     assert 'scenario.bogus: unknown key' in line[0]
     bad_inputs.add('file', 'scenario file with an unknown key, given to run_graph.sh',
@@ -80,7 +81,9 @@ TOOL_CASES = [
     ('run_graph.sh', ['--scenario', 'SMOKE', '--observer', 'lo', '--out', 'OUT', '--realtime',
                       'fast'], "--realtime needs a number >= 0, got 'fast'"),
     ('run_graph.sh', ['--scenario', 'SMOKE', '--observer', 'lo', '--out', 'OUT', '--frob'],
-     "unknown argument '--frob'"),
+     'unrecognized arguments: --frob'),
+    ('run_graph.sh', ['--scenario', 'SMOKE', '--observer', 'lo', '--out', 'OUT',
+                      '--placement', 'plant+lidar'], "unknown node 'lidar'"),
     ('sim.sh', ['--scenario', 'SMOKE', '--observer', 'ukf', '--out', 'OUT'],
      "unknown observer 'ukf'"),
 ]
@@ -120,16 +123,9 @@ def test_run_graph_stopped_by_a_signal_finalises_the_bag(sig, procs, tmp_path, b
     g = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
                                   '--observer', 'lo', '--out', bag, '--realtime', '0.2'],
                     env=env)
-    wait_until(lambda: plant_progress(bag.with_suffix('.logs') / 'plant.log') > 0.1, 120,
+    wait_until(lambda: plant_progress(group_log(bag, 'plant')) > 0.1, 120,
                'the run to start')
-    # SIGINT as a terminal's Ctrl-C sends it: to run_graph's process group. (To run_graph's pid
-    # alone it is lost when it lands during the loop's `sleep`: bash then waits for the child
-    # and, the child not having died of it, ignores it; noted in issue 10's report.) SIGTERM as
-    # a service manager sends it: to the pid.
-    if sig == signal.SIGINT:
-        g.signal(sig)
-    else:
-        g.p.send_signal(sig)
+    g.p.send_signal(sig)         # to run_graph's pid, as a service manager or kill(1) does
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
     dt = time.monotonic() - t0
@@ -138,6 +134,6 @@ def test_run_graph_stopped_by_a_signal_finalises_the_bag(sig, procs, tmp_path, b
     k = min(counts.values())
     assert k > 0
     bad_inputs.add('signal', f'{sig.name} to run_graph.sh mid-run '
-                   + ('(its process group, as Ctrl-C)' if sig == signal.SIGINT else '(its pid)'),
+                   + '(its pid)',
                    f'"interrupted, stopping all nodes", exit 130 after {dt:.1f} s; the bag is '
                    f'finalised with every step received ({k} complete)')

@@ -2,8 +2,9 @@
 
 The bag (2.5 MB for the smoke run) cannot fit: the recorder must stop with one line naming the
 file, run_graph must stop the graph, and the bag must be recoverable up to the last step written.
-The node logs are on a second tmpfs mounted where run_graph puts them (as on a drive with a log
-partition), so that the recorder's one line can be read whatever the bag's disk holds.
+The process logs are elsewhere (run_graph --logs, as on a drive with a log partition), so that
+the recorder's one line can be read whatever the bag's disk holds. The recorder runs in a
+process of its own (--placement ...,recorder) so that the test can tell its processes apart.
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import subprocess
 
 import pytest
 
-from conftest import SMOKE, script
+from conftest import SMOKE, graph_processes, script, wait_until
 
 from bagcheck import read_with_all_readers, sim_steps
 from imftc_common import contract as C
@@ -33,33 +34,30 @@ def _umount(path):
     subprocess.run(['umount', '-l', str(path)], capture_output=True, timeout=30)
 
 
-def _nodes_of(out):
-    """PIDs of node processes whose command line names this run's output."""
-    pids = []
-    for pid in os.listdir('/proc'):
-        if pid.isdigit():
-            try:
-                cmd = open(f'/proc/{pid}/cmdline', 'rb').read()
-            except OSError:
-                continue
-            if b'__node:=' in cmd and str(out.with_suffix('')).encode() in cmd:
-                pids.append(int(pid))
-    return pids
+def alive(pids):
+    out = []
+    for p in pids:
+        try:
+            os.kill(p, 0)
+            out.append(p)
+        except ProcessLookupError:
+            pass
+    return out
 
 
 def test_disk_full_while_recording(procs, tmp_path, bad_inputs):
     disk = tmp_path / 'disk'
     disk.mkdir()
     _mount_tmpfs(disk, '1m')
-    logs = disk / 'run.logs'
-    mounted = [disk]
+    logs = tmp_path / 'logs'
     try:
-        logs.mkdir()
-        _mount_tmpfs(logs, '16m')
-        mounted.insert(0, logs)
         bag = disk / 'run.mcap'
         g = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
-                                      '--observer', 'ekf', '--out', bag])
+                                      '--observer', 'ekf', '--out', bag, '--logs', logs,
+                                      '--placement', 'plant+fault_injector+ev+controller+'
+                                      'observer_lo+observer_ekf,recorder'])
+        wait_until(lambda: graph_processes(g.pid) or not g.alive(), 60, 'the processes')
+        held = graph_processes(g.pid)
         rc = g.wait(timeout=300)
         text = g.text()
         assert rc == 1, text
@@ -70,7 +68,7 @@ def test_disk_full_while_recording(procs, tmp_path, bad_inputs):
         rec_err = [ln for ln in (logs / 'recorder.log').read_text().splitlines()
                    if ln.startswith('recorder:')]
         assert len(rec_err) == 1 and 'write failed' in rec_err[0], rec_err
-        assert not _nodes_of(bag), 'node processes left running'
+        assert not alive(list(held)), 'processes left running'
         # what the file holds: complete chunks only (the refused one was cut off)
         held = list(BagReader(bag, allow_truncated=True).messages())
         n_topics = len(C.ALL_TOPICS)
@@ -94,8 +92,7 @@ def test_disk_full_while_recording(procs, tmp_path, bad_inputs):
         print(f'disk full: {k_file} complete steps written before the 1 MiB disk filled; '
               f'recovered {k_file}')
     finally:
-        for m in mounted:
-            _umount(m)
+        _umount(disk)
     bad_inputs.add('file', 'output bag on a full disk (1 MiB tmpfs; the smoke bag is 2.5 MB)',
                    f'recorder: one line "{rec_err[0][:90]}..."; run_graph names the recorder '
                    f'and the file, stops every node, exit 1; bag_recover returns the {k_file} '

@@ -6,7 +6,7 @@ import signal
 import subprocess
 import time
 
-from conftest import SMOKE, plant_progress, script, wait_until
+from conftest import SMOKE, graph_processes, group_log, plant_progress, script, wait_until
 
 from bagcheck import read_with_all_readers, sim_steps
 from imftc_common import contract as C
@@ -15,38 +15,25 @@ from imftc_common.bag import BagError, BagReader
 N_SMOKE = 5000
 
 
-def graph_node_pid(name: str, out) -> int:
-    """PID of graph node `name` of the run writing `out` (its command line names both)."""
-    for pid in os.listdir('/proc'):
-        if not pid.isdigit():
-            continue
-        try:
-            cmd = open(f'/proc/{pid}/cmdline', 'rb').read().split(b'\0')
-        except OSError:
-            continue
-        args = [a.decode(errors='replace') for a in cmd]
-        if f'__node:={name}' in args and any(str(out.with_suffix('')) in a for a in args):
-            return int(pid)
-    raise AssertionError(f'no process for node {name} of {out}')
-
-
 def test_recorder_sigkill_then_bag_recover(procs, tmp_path, bad_inputs):
     bag = tmp_path / 'killed.mcap'
     env = dict(procs.env, IMFTC_PROGRESS_PERIOD='0.2')
     # paced (5 s for the 1 s scenario) so that the kill lands mid-run on a loaded machine
     g = procs.start('run_graph', ['bash', script('run_graph.sh'), '--scenario', SMOKE,
-                                  '--observer', 'ekf', '--out', bag, '--realtime', '0.2'],
-                    env=env)
-    plant_log = bag.with_suffix('.logs') / 'plant.log'
-    wait_until(lambda: plant_progress(plant_log) > 0.5, 120, 'the run to reach t = 0.5 s')
-    published = round(plant_progress(plant_log) / 2e-4)   # steps the plant had published
-    os.kill(graph_node_pid('recorder', bag), signal.SIGKILL)
+                                  '--observer', 'ekf', '--out', bag, '--realtime', '0.2',
+                                  '--placement', 'plant+fault_injector+ev+controller+'
+                                  'observer_lo+observer_ekf,recorder'], env=env)
+    wait_until(lambda: plant_progress(group_log(bag, 'plant')) > 0.5, 120,
+               'the run to reach t = 0.5 s')
+    published = round(plant_progress(group_log(bag, 'plant')) / 2e-4)   # steps the plant had published
+    (pid,) = [p for p, nodes in graph_processes(g.pid).items() if nodes == ['recorder']]
+    os.kill(pid, signal.SIGKILL)
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
     # run_graph notices within 0.2 s; the others' SIGINT shutdown takes 0.5-3 s on this loaded
     # 2-core machine (measured): 5 s as for a SIGINT of the whole run
     assert time.monotonic() - t0 < 5.0 and rc != 0
-    assert "node 'recorder' exited with code 137" in g.text(), g.text()
+    assert "node 'recorder' was killed by SIGKILL" in g.text(), g.text()
     try:
         BagReader(bag)
         raise AssertionError('the killed recorder left a finalised bag')
@@ -70,8 +57,8 @@ def test_recorder_sigkill_then_bag_recover(procs, tmp_path, bad_inputs):
     # the recorder writes 768 KiB (uncompressed) chunks, ~530 steps of this bag: what is lost
     # is at most the chunk in memory, so at least `published - 530` steps come back
     assert k >= published - 600 and k > 0
-    bad_inputs.add('signal', 'SIGKILL of the recorder mid-run (smoke run, '
+    bad_inputs.add('signal', 'SIGKILL of the recorder\'s process mid-run (smoke run, '
                    f'{published} steps published)',
-                   'run_graph: one line naming the recorder (exit 137), all nodes stopped, exit '
+                   'run_graph: one line naming the recorder (killed by SIGKILL), all nodes stopped, exit '
                    f'1; the bag is unreadable until bag_recover, which returns {k} complete '
                    'steps equal to the simulator\'s and opens in rosbags/mcap/mcap-ros2')

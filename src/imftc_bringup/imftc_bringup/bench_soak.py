@@ -22,8 +22,9 @@ import time
 ROOT = pathlib.Path(os.environ.get('IMFTC_ROOT', pathlib.Path(__file__).resolve().parents[3]))
 
 
-def node_processes(stem: str):
-    """{node name: pid} of the processes whose command line names this run's output."""
+def node_processes(marker: str):
+    """{label: pid} of the node processes whose command line contains `marker` (the run's
+    scenario path); label: the node name, or the nodes a container holds joined by '+'."""
     out = {}
     for pid in os.listdir('/proc'):
         if not pid.isdigit():
@@ -33,10 +34,24 @@ def node_processes(stem: str):
         except OSError:
             continue
         args = [a.decode(errors='replace') for a in args]
-        names = [a.split(':=', 1)[1] for a in args if a.startswith('__node:=')]
-        if names and any(stem in a for a in args):
-            out[names[0]] = int(pid)
+        if not any(marker in a for a in args):
+            continue
+        if '--nodes' in args:
+            nodes = args[args.index('--nodes') + 1].split(',')
+            out['all' if len(nodes) >= 7 else '+'.join(nodes)] = int(pid)
+        else:
+            names = [a.split(':=', 1)[1] for a in args if a.startswith('__node:=')]
+            if names:
+                out[names[0]] = int(pid)
     return out
+
+
+def plant_log(logs: pathlib.Path):
+    """The log of the process holding the plant (run_graph: one log per process)."""
+    for log in sorted(logs.glob('*.log')):
+        if log.stem == 'all' or 'plant' in log.stem.split('+'):
+            return log
+    return logs / 'plant.log'
 
 
 def sample(pid: int):
@@ -69,7 +84,8 @@ def main(argv=None) -> int:  # noqa: C901 (one linear benchmark)
     ap.add_argument('--period', type=float, default=5.0, help='sampling period [s]')
     ap.add_argument('--warmup', type=int, default=None,
                     help='steps before the baseline sample (default 10 %% of --steps)')
-    ap.add_argument('--placement', default=None, help="run_graph.sh --placement (if it has one)")
+    ap.add_argument('--placement', default=None,
+                    help='run_graph.sh --placement (default: its own, the fastest)')
     ap.add_argument('--dir', default=None, help='work directory (default: a temporary one)')
     ap.add_argument('--csv', default=None, help='write the samples here')
     ap.add_argument('--keep-bag', action='store_true', help='keep the (large) bag')
@@ -98,16 +114,15 @@ def main(argv=None) -> int:  # noqa: C901 (one linear benchmark)
     g = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                          env=env, start_new_session=True)
     print(f'bench_soak: {a.steps} steps, observer {a.observer}, placement '
-          f'{a.placement or "one process per node"}, sampling every {a.period:g} s -> {work}',
+          f'{a.placement or "run_graph default"}, sampling every {a.period:g} s -> {work}',
           flush=True)
     rows = []          # (t, step, node, rss_kB, fds)
-    plant_log = work / 'soak.logs' / 'plant.log'
     next_print = t0
     try:
         while g.poll() is None:
             now = time.monotonic()
-            k = plant_step(plant_log, Ts)
-            for name, pid in sorted(node_processes(str(work / 'soak')).items()):
+            k = plant_step(plant_log(work / 'soak.logs'), Ts)
+            for name, pid in sorted(node_processes(str(scenario)).items()):
                 s = sample(pid)
                 if s is not None:
                     rows.append((now - t0, k, name, s[0], s[1]))
@@ -146,7 +161,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear benchmark)
               file=sys.stderr)
     print(f'bench_soak: {a.steps} steps in {wall:.0f} s wall ({a.steps / wall:.0f} steps/s '
           f'with start-up), {len(rows)} samples, warm-up {warmup} steps')
-    print(f'{"node":16s} {"RSS warm-up":>12s} {"RSS end":>9s} {"growth":>8s} '
+    print(f'{"process":16s} {"RSS warm-up":>12s} {"RSS end":>9s} {"growth":>8s} '
           f'{"fds warm-up":>11s} {"fds end":>8s} {"growth":>7s}')
     worst_rss, worst_fd = 0.0, 0
     for name in sorted({r[2] for r in rows}):

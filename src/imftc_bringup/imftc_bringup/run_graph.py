@@ -1,7 +1,7 @@
 """Run the drive as a ROS 2 node graph and record it to an MCAP bag (scripts/run_graph.sh).
 
     run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
-                 [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
+                 [--no-failover] [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
                  [--logs DIR]
 
 The processes come from the topology (``imftc_common.topology``): ``--placement`` groups the
@@ -10,6 +10,11 @@ fastest measured here: docs/performance.md; ``none``: one process per node; GROU
 ``plant+fault_injector+ev,observer_lo+observer_ekf+controller,recorder``). Each group runs as
 one ``container`` process in its own process group; ``--wrap NODE=COMMAND`` runs the group that
 holds NODE under a command prefix (e.g. ``ip netns exec hostA``: docs/multihost.md).
+
+Fail-over (unless ``--no-failover``): a process that dies holding only the active observer
+does not stop the run: the standby observer's process gets SIGUSR1 and that observer takes over
+(imftc_observers.observer_node); an observer that raises hands over by itself. Once both are
+gone, the run stops as without fail-over.
 
 Every process it started is stopped by it (normal end, failure, Ctrl-C, SIGTERM: SIGINT, 5 s
 grace, SIGKILL of the process group). A process that dies is noticed within 0.1 s: the run stops
@@ -31,6 +36,7 @@ import sys
 import time
 
 from imftc_common import topology as T
+from imftc_common.contract import OBSERVER_NAMES as C_OBSERVERS
 
 DEFAULT_PLACEMENT = 'all'
 ROOT = pathlib.Path(os.environ.get('IMFTC_ROOT', pathlib.Path(__file__).resolve().parents[3]))
@@ -96,6 +102,8 @@ def parse(argv):
     ap.add_argument('--scenario', required=True)
     ap.add_argument('--observer', required=True)
     ap.add_argument('--no-ftc', action='store_true')
+    ap.add_argument('--no-failover', action='store_true',
+                    help='a stopped active observer stops the run (no standby take-over)')
     ap.add_argument('--out', required=True)
     ap.add_argument('--realtime', default='0')
     ap.add_argument('--placement', default=DEFAULT_PLACEMENT)
@@ -104,6 +112,8 @@ def parse(argv):
     ap.add_argument('--logs', default=None,
                     help='directory of the process logs (default: next to the bag, BAG.logs)')
     ap.add_argument('--null', action='store_true', help=argparse.SUPPRESS)  # bench baseline
+    ap.add_argument('--set', action='append', default=[], metavar='NODE:PARAM:=VALUE',
+                    help='an extra parameter of one node (e.g. a test\'s fault injection)')
     a = ap.parse_args(argv)
     from imftc_common import contract as C
     if a.observer not in C.OBSERVER_NAMES:
@@ -121,6 +131,11 @@ def parse(argv):
         a.groups = T.placement(a.placement)
     except T.PlacementError as e:
         raise Usage(str(e)) from None
+    for spec in a.set:
+        node, _sep, rest = spec.partition(':')
+        if node not in T.BY_NAME or ':=' not in rest or not rest.split(':=')[0]:
+            raise Usage(f"--set '{spec}': expected NODE:PARAM:=VALUE with NODE one of "
+                        f"{', '.join(T.BY_NAME)}")
     a.wraps = {}
     for w in a.wrap:
         node, sep, cmd = w.partition('=')
@@ -146,7 +161,8 @@ def node_params(a, scenario: str, out: str) -> dict:
     for inst in T.GRAPH:
         if inst.role is T.OBSERVER:
             o = inst.params['observer']
-            p[inst.name] = {'observer': o, 'active': 'true' if o == a.observer else 'false'}
+            p[inst.name] = {'observer': o, 'active': 'true' if o == a.observer else 'false',
+                            'failover': 'false' if a.no_failover else 'true'}
     for inst in T.GRAPH:
         if inst.role is not T.RECORDER:
             p.setdefault(inst.name, {})['null_compute'] = 'true' if a.null else 'false'
@@ -165,6 +181,7 @@ def build_groups(a, scenario: str, out: str, logs: pathlib.Path):
         for n in nodes:
             for k, v in per_node.get(n, {}).items():
                 cmd += ['-p', f'{n}:{k}:={v}']
+            cmd += [x for spec in a.set if spec.partition(':')[0] == n for x in ('-p', spec)]
         label = '+'.join(nodes) if len(nodes) < len(T.GRAPH) else 'all'
         groups.append(Group(nodes, cmd, logs / f'{label}.log'))
     return groups
@@ -227,6 +244,18 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
               f"placement {a.placement} ({len(groups)} process(es)) -> {out}", file=sys.stderr)
     env = dict(os.environ)
     plant_log = next(g.log for g in groups if 'plant' in g.nodes)
+    # fail-over: which observer is active and which could take over (None: no one left)
+    others = [o for o in C_OBSERVERS if o != a.observer]
+    state = {'active': a.observer, 'standby': None if a.no_failover else others[0]}
+    failed_over = []
+
+    def failover_target(g):
+        """The group holding the standby observer, if `g` held only the active one."""
+        if state['standby'] is None or g.nodes != [f"observer_{state['active']}"]:
+            return None
+        target = next(h for h in groups if f"observer_{state['standby']}" in h.nodes)
+        return target if target.poll() is None else None
+
     last = ''
     try:
         for g in groups:
@@ -238,8 +267,18 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                 return 130
             for g in groups:
                 rc = g.poll()
-                if rc is None or rc == 0 and 'recorder' not in g.nodes:
+                if rc is None or rc == 0 and 'recorder' not in g.nodes or g in failed_over:
                     continue   # running, or done with its last step before the recorder
+                standby = failover_target(g) if rc != 0 else None
+                if standby is not None:
+                    # the process held only the active observer: the standby takes over
+                    print(f'run_graph: {g.describe()} {exit_text(rc)}: {g.why()}: failing over '
+                          f"to observer_{state['standby']}",
+                          file=sys.stderr)
+                    standby.signal(signal.SIGUSR1)
+                    failed_over.append(g)
+                    state['active'], state['standby'] = state['standby'], None
+                    continue
                 if rc != 0:
                     print(f'run_graph: {g.describe()} {exit_text(rc)}: {g.why()} '
                           f'(log: {g.log})', file=sys.stderr)
@@ -249,7 +288,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                 deadline = time.monotonic() + 10.0
                 while any(h.poll() is None for h in groups) and time.monotonic() < deadline:
                     time.sleep(0.05)
-                failed = [h for h in groups if h.poll() not in (None, 0)]
+                failed = [h for h in groups if h.poll() not in (None, 0) and h not in failed_over]
                 stop_all(groups)
                 if failed:
                     h = failed[0]

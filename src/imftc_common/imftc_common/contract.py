@@ -96,12 +96,15 @@ BY_NAME = {t.name: t for t in ALL_TOPICS}
 
 OBSERVER_NAMES = ('lo', 'ekf')
 
-# Control topic (not recorded): the observer hand-over of a runtime swap. The observer being
-# deactivated publishes its last estimate and the first step it did NOT compute (next_step);
-# the observer being activated starts there from that estimate (bumpless). frame_id = old name.
+# Control topic (not recorded): the observer hand-over of a runtime swap or a fail-over. The
+# observer being deactivated publishes its last estimate and the first step it did NOT compute
+# (next_step); the observer being activated starts there from that estimate (bumpless).
+# failover = 1: the sender stopped on a failure (it raised): the standby takes over at once,
+# without waiting for an activation. frame_id = old name.
 HANDOVER = Topic(
     '/observer/handover', 'sensor_msgs/msg/JointState', 'joint_state',
-    ESTIMATE.fields + ('next_step',), 'last estimate of the deactivated observer')
+    ESTIMATE.fields + ('next_step', 'failover'), 'last estimate of the deactivated observer')
+HANDOVER_NEXT_STEP = len(ESTIMATE.fields)     # index of next_step in a hand-over's values
 
 
 # ---------------------------------------------------------------------------------------------

@@ -166,6 +166,12 @@ def run_nodes(instances, argv=None) -> int:  # noqa: C901 (one linear life cycle
     from rclpy.executors import ExternalShutdownException
     argv = sys.argv if argv is None else argv
     label = '+'.join(n for n, _m in instances)
+    # SIGUSR1 from run_graph: the active observer's process died; the standby observer (if in
+    # this process) takes over (observer_node.ObserverNode.fail_over). Installed first: the
+    # default action of SIGUSR1 would end the process.
+    import signal
+    failover = []
+    signal.signal(signal.SIGUSR1, lambda _sig, _frame: failover.append(True))
     try:
         rclpy.init(args=argv)
     except Exception as e:  # malformed --params-file and the like
@@ -201,6 +207,12 @@ def run_nodes(instances, argv=None) -> int:  # noqa: C901 (one linear life cycle
         never = Future()
         while True:
             ex.spin_until_future_complete(never, timeout_sec=0.05)
+            if failover:
+                failover.clear()
+                for m in members:
+                    hook = getattr(m.node, 'fail_over', None)
+                    if hook is not None:
+                        hook()
             for m in members:
                 m.part.poll(m.stall_timeout if m.part.next_k > 0 else m.startup_timeout)
             if all(m.part.done for m in members):

@@ -11,6 +11,22 @@ two lifecycle transitions (scripts/swap_observer.sh):
 So every step is estimated exactly once, at a step boundary; the estimate's frame_id names the
 observer that made it. While inactive, a node keeps the inputs of the most recent steps only, and
 ends with the run once every input has delivered the last step.
+
+Fail-over (parameter ``failover``, default true; ``run_graph.sh --no-failover`` turns it off):
+when the active observer stops, the standby takes over without operator action, bumplessly, at
+the first step the stopped one did not publish:
+
+* it raised: it publishes a hand-over marked ``failover`` (its last estimate, the step it could
+  not compute) and retires; the standby takes over at once, as after a swap;
+* its process died (killed, or it raised while composed with nothing else): run_graph notices
+  and sends SIGUSR1 to the standby's process (``node_main``: ``fail_over()`` of its nodes). The
+  standby has followed the published estimates (it subscribes to them only in fail-over mode);
+  it takes over at the step after the last one the controller answered (the last FTC record it
+  holds) from the last estimate it holds, computing silently any step in between from its
+  buffered inputs (the estimate of a step can reach the controller and not the standby).
+
+An observer that has seen the other fail does not hand over again: its own failure stops the run
+(both gone).
 """
 from __future__ import annotations
 
@@ -39,6 +55,12 @@ class ObserverNode(LifecycleNode):
             raise ConfigError(f"parameter observer: unknown observer '{name}' "
                               f"(expected {' or '.join(repr(o) for o in C.OBSERVER_NAMES)})")
         active = param(self, 'active', True)
+        self.failover = param(self, 'failover', True)
+        # fault-injection hook of the fail-over tests: raise in the estimation of this step
+        self.fail_at_step = param(self, 'fail_at_step', -1)
+        self.retired = False          # stopped on a failure: never takes over again
+        self.other_failed = False     # the other observer failed: no one to hand over to
+        self.seen_est = {}            # standby in fail-over mode: step -> published estimate
         self.observer = name
         self.Ts_ns = scn.run.Ts_ns
         self.stage = ObserverStage(scn, name)
@@ -54,6 +76,10 @@ class ObserverNode(LifecycleNode):
         self.want_active = False
         self.create_subscription(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name,
                                  self._on_handover, qos, raw=True)
+        if self.failover:   # the last published estimate, to take over from if the active dies
+            self.est_dec = C.codec(C.ESTIMATE)
+            self.create_subscription(C.msg_class(C.ESTIMATE.type_name), C.ESTIMATE.name,
+                                     self._on_estimate, qos, raw=True)
         self.trigger_configure()
         if active:
             self.ls.enabled = True
@@ -62,15 +88,35 @@ class ObserverNode(LifecycleNode):
 
     def _compute(self, k, vals):
         meas, volt, ftc = vals
-        self.last_est = self.stage.step(meas, volt, ftc)
+        try:
+            if k == self.fail_at_step:
+                raise RuntimeError(f'injected failure at step {k} (parameter fail_at_step)')
+            self.last_est = self.stage.step(meas, volt, ftc)
+        except Exception as e:
+            if not self.failover or self.other_failed:
+                raise
+            # hand over to the standby (bumpless: our last estimate, this step) and retire
+            self.get_logger().error(f'{type(e).__name__}: {e}: failing over to the standby '
+                                    f'from step {k}')
+            self.retired = True
+            self._hand_over(k, failover=True)
+            self.trigger_deactivate()        # (lifecycle state follows; nothing more is sent)
+            return ()
         return ((C.ESTIMATE.name, self.last_est),)
+
+    def _hand_over(self, k0: int, failover: bool) -> None:
+        """Stand by before step k0 and publish the hand-over (last estimate, k0)."""
+        self.ls.stand_by()
+        est = self.last_est if self.last_est is not None else (0.0,) * len(C.ESTIMATE.fields)
+        self.handover_pub.publish(self.handover_enc.encode(
+            k0 * self.Ts_ns, est + (float(k0), 1.0 if failover else 0.0)))
 
     def _take_over(self):
         vals, frame = self.pending
         self.pending = None
-        k0 = int(vals[-1])
+        k0 = int(vals[C.HANDOVER_NEXT_STEP])
         if k0 > 0:
-            self.stage.reset(vals[:-1])
+            self.stage.reset(vals[:C.HANDOVER_NEXT_STEP])
         self.get_logger().info(f'active from step {k0} (hand-over from {frame})')
         self.ls.take_over(k0)
 
@@ -82,13 +128,67 @@ class ObserverNode(LifecycleNode):
             return
         if frame == self.observer:
             return
+        if vals[-1] and self.failover:       # the other one failed: take over now
+            self.other_failed = True
+            if self.retired or self.ls.enabled:
+                return
+            self.pending = (vals, frame)
+            self.get_logger().warn(f'{frame} failed before step '
+                                   f'{int(vals[C.HANDOVER_NEXT_STEP])}: taking over')
+            self.trigger_activate()          # on_activate takes the hand-over
+            return
         self.pending = (vals, frame)
         if self.want_active and not self.ls.enabled:
             self._take_over()
 
+    def _on_estimate(self, data):
+        """Fail-over mode: keep the recent published estimates (the standby's take-over point)."""
+        if self.ls.enabled:
+            return
+        try:
+            stamp, vals, _frame = C.decode_checked(C.ESTIMATE, self.est_dec, data)
+        except C.ContractError:
+            return          # (the controller refuses and logs it)
+        k = stamp // self.Ts_ns
+        self.seen_est[k] = vals
+        if len(self.seen_est) > STANDBY_WINDOW:
+            for j in sorted(self.seen_est)[:-STANDBY_WINDOW]:
+                del self.seen_est[j]
+
+    def fail_over(self) -> None:
+        """The active observer's process died (run_graph: SIGUSR1): take over, bumplessly.
+
+        The step to start at: after the last one the controller answered (its FTC record of
+        step j is our input of step j+1) and after the last estimate seen. The state: the last
+        estimate seen, advanced silently through any step in between with the buffered inputs.
+        """
+        if not self.failover or self.ls.enabled or self.retired:
+            return
+        ls = self.ls
+        ftc_idx = next(i for i, inp in enumerate(ls.inputs) if inp.topic is C.FTC)
+        k0 = max(ls.last_standby[ftc_idx], max(self.seen_est, default=-1) + 1, 0)
+        ke = max((j for j in self.seen_est if j < k0), default=None)
+        if ke is not None:
+            self.stage.reset(self.seen_est[ke])
+            for j in range(ke + 1, k0):
+                vals = [inp.initial if j < inp.lag else buf.get(j)
+                        for inp, buf in zip(ls.inputs, ls.buffers)]
+                if any(v is None for v in vals):
+                    raise NodeFailure(self.get_name(), RuntimeError(
+                        f'fail-over: inputs of step {j} no longer held (window '
+                        f'{STANDBY_WINDOW} steps)'))
+                meas, volt, ftc = vals
+                self.last_est = self.stage.step(meas, volt, ftc)
+        self.other_failed = True
+        self.get_logger().warn(f'the active observer stopped: taking over at step {k0} from '
+                               f'its estimate of step {ke} (fail-over)')
+        ls.take_over(k0)
+        self.want_active = True
+        self.trigger_activate()
+
     def on_activate(self, state):
         self.want_active = True
-        if self.pending is not None:
+        if self.pending is not None and not self.ls.enabled:
             try:
                 self._take_over()
             except NodeFailure as e:
@@ -101,10 +201,8 @@ class ObserverNode(LifecycleNode):
     def on_deactivate(self, state):
         self.want_active = False
         if self.ls.enabled:
-            k0 = self.ls.stand_by()
-            est = self.last_est if self.last_est is not None else (0.0,) * len(C.ESTIMATE.fields)
-            self.handover_pub.publish(self.handover_enc.encode(k0 * self.Ts_ns,
-                                                               est + (float(k0),)))
+            k0 = self.ls.next_k
+            self._hand_over(k0, failover=False)
             self.get_logger().info(f'deactivated before step {k0}')
         return super().on_deactivate(state)
 

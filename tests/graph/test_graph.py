@@ -56,13 +56,13 @@ def test_smoke_graph_equals_monolithic_simulator(procs, tmp_path, placement):
 
 
 def slow_graph(procs, tmp_path, observer='lo', realtime='0.05', name='run_graph',
-               placement='all'):
+               placement='all', extra=()):
     """A graph paced to 1/20 of real time (20 s for smoke.yaml): long enough to act on it."""
     bag = tmp_path / f'{name}.mcap'
     env = dict(procs.env, IMFTC_PROGRESS_PERIOD='0.2')
     g = procs.start(name, ['bash', script('run_graph.sh'), '--scenario', SMOKE, '--observer',
                            observer, '--out', bag, '--realtime', realtime,
-                           '--placement', placement], env=env)
+                           '--placement', placement, *extra], env=env)
     return g, bag, lambda: plant_progress(group_log(bag, 'plant'))
 
 
@@ -99,7 +99,9 @@ def assert_finalised_prefix(bag):
 ])
 def test_killed_process_stops_the_run_and_leaves_a_readable_bag(procs, tmp_path, placement,
                                                                  victim, named):
-    g, bag, progress = slow_graph(procs, tmp_path, placement=placement)
+    # (the active observer's process killed alone fails over by default: tests/graph/
+    # test_failover.py; here the run must stop)
+    g, bag, progress = slow_graph(procs, tmp_path, placement=placement, extra=['--no-failover'])
     wait_until(lambda: progress() > 0.1, 120, 'the run to reach t = 0.1 s')
     (pid,) = [p for p, nodes in graph_processes(g.pid).items() if victim in nodes]
     import os

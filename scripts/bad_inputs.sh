@@ -15,7 +15,8 @@ done
 tmp=$(mktemp); trap 'rm -f "$tmp"' EXIT
 IMFTC_BAD_INPUTS_TABLE="$tmp" bash "$ROOT/scripts/test.sh" \
   tests/unit/test_bag_recover.py tests/graph/test_fuzz.py tests/graph/test_recover.py \
-  tests/graph/test_disk_full.py tests/graph/test_bad_inputs.py || {
+  tests/graph/test_disk_full.py tests/graph/test_bad_inputs.py tests/graph/test_failover.py \
+  tests/graph/test_chaos.py tests/graph/test_swaps.py || {
   echo "bad_inputs: some tests failed: $out left unchanged" >&2; exit 1; }
 cp "$tmp" "$out"
 echo "bad_inputs: $(grep -cE '^\| (file|argument|message|signal) ' "$out") rows -> $out" >&2

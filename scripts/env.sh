@@ -15,5 +15,8 @@ export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 # multicast discovery on the external interface. Multi-host runs opt in (docs/multihost.md).
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+# Fast DDS participant lease 3 s instead of 20 s: a killed process leaves discovery quickly
+# (observer fail-over, docs/architecture.md). A profile file of your own takes precedence.
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$ROOT/ros_ws/params/fastdds.xml}"
 export IMFTC_ROOT="$ROOT"
 export PYTHONUNBUFFERED=1

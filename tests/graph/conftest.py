@@ -150,3 +150,15 @@ def graph_processes(launcher_pid: int) -> dict:
         if b'--nodes' in argv:
             found[int(p)] = argv[argv.index(b'--nodes') + 1].decode().split(',')
     return found
+
+
+def alive(pids):
+    """The pids of `pids` still running."""
+    out = []
+    for p in pids:
+        try:
+            os.kill(p, 0)
+            out.append(p)
+        except ProcessLookupError:
+            pass
+    return out

@@ -8,12 +8,11 @@ process of its own (--placement ...,recorder) so that the test can tell its proc
 """
 from __future__ import annotations
 
-import os
 import subprocess
 
 import pytest
 
-from conftest import SMOKE, graph_processes, script, wait_until
+from conftest import SMOKE, alive, graph_processes, script, wait_until
 
 from bagcheck import read_with_all_readers, sim_steps
 from imftc_common import contract as C
@@ -32,17 +31,6 @@ def _mount_tmpfs(path, size):
 
 def _umount(path):
     subprocess.run(['umount', '-l', str(path)], capture_output=True, timeout=30)
-
-
-def alive(pids):
-    out = []
-    for p in pids:
-        try:
-            os.kill(p, 0)
-            out.append(p)
-        except ProcessLookupError:
-            pass
-    return out
 
 
 def test_disk_full_while_recording(procs, tmp_path, bad_inputs):

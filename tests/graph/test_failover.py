@@ -17,7 +17,6 @@ import subprocess
 import time
 
 import numpy as np
-import pytest
 
 from conftest import SMOKE, graph_processes, group_log, plant_progress, script, wait_until
 

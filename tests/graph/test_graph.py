@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from conftest import (SMOKE, graph_processes, group_log, node_exe, plant_progress, script,
-                      wait_until)
+from conftest import (SMOKE, alive, graph_processes, group_log, node_exe, plant_progress,
+                      script, wait_until)
 
 from imftc_common import contract as C
 from imftc_common.bag import BagReader
@@ -64,18 +64,6 @@ def slow_graph(procs, tmp_path, observer='lo', realtime='0.05', name='run_graph'
                            observer, '--out', bag, '--realtime', realtime,
                            '--placement', placement, *extra], env=env)
     return g, bag, lambda: plant_progress(group_log(bag, 'plant'))
-
-
-def alive(pids):
-    import os
-    out = []
-    for p in pids:
-        try:
-            os.kill(p, 0)
-            out.append(p)
-        except ProcessLookupError:
-            pass
-    return out
 
 
 def assert_finalised_prefix(bag):

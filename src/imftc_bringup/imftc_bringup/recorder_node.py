@@ -49,6 +49,29 @@ class Recorder:
         self.subs = [node.create_subscription(C.msg_class(t.type_name), t.name,
                                               self._make_cb(t), qos, raw=True)
                      for t in self.topics]
+        if C.ESTIMATE in self.topics:   # a fail-over's re-sent estimates (not in the barrier)
+            self.resend_sub = node.create_subscription(
+                C.msg_class(C.ESTIMATE_RESEND.type_name), C.ESTIMATE_RESEND.name,
+                self._on_resend, qos, raw=True)
+
+    def _on_resend(self, data):
+        """Estimates of a dead observer, re-sent by its successor: write those still missing
+        (same bytes as published), ignore those already here."""
+        data = bytes(data)
+        try:
+            C.decode_checked(C.ESTIMATE, C.codec(C.ESTIMATE), data)
+            k = C.stamp_of(data) // self.sw.Ts_ns
+            slot = self.sw.pending.get(k)
+            i = self.sw.order[C.ESTIMATE.name]
+            if k < self.sw.next_k or (slot is not None and slot[i] is not None):
+                return
+            self.sw.add(C.ESTIMATE.name, C.stamp_of(data), data)
+        except (ValueError, C.ContractError) as e:
+            self.log.error(f'not recorded (re-sent estimate): {e}')
+            return
+        except Exception as e:
+            raise NodeFailure(self.name, e) from e
+        self.last = time.monotonic()
 
     def _make_cb(self, topic):
         name = topic.name

@@ -105,6 +105,13 @@ HANDOVER = Topic(
     '/observer/handover', 'sensor_msgs/msg/JointState', 'joint_state',
     ESTIMATE.fields + ('next_step', 'failover'), 'last estimate of the deactivated observer')
 HANDOVER_NEXT_STEP = len(ESTIMATE.fields)     # index of next_step in a hand-over's values
+# Control topic (not recorded as such): after a fail-over from a dead process, the standby
+# re-sends the estimates of the dead observer it holds, unchanged, for the recorder: a reader
+# slower than the controller may not have received them when the process died (their writer
+# died with it). The recorder writes those it lacks into /observer/estimate, ignores the others.
+ESTIMATE_RESEND = Topic(
+    '/observer/estimate_resend', ESTIMATE.type_name, 'joint_state', ESTIMATE.fields,
+    'estimates of a dead observer, re-sent by its successor')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -326,7 +333,7 @@ class ClockCodec:
 
 def codec(topic: Topic):
     """The codec of a topic (observer estimates: a decoder accepting every observer name)."""
-    if topic is ESTIMATE or topic is HANDOVER:
+    if topic is ESTIMATE or topic is HANDOVER or topic is ESTIMATE_RESEND:
         return JointStateAnyFrame(topic.fields, OBSERVER_NAMES)
     if topic.kind == 'joint_state':
         return JointStateCodec(topic.fields)

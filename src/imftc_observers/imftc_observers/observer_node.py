@@ -44,6 +44,9 @@ from imftc_observers.stages import ObserverStage
 # Steps of inputs the standby observer keeps: a take-over starts at most one step after the
 # newest input it has seen.
 STANDBY_WINDOW = 64
+# Steps of the active observer's estimates the standby keeps to re-send after a fail-over (the
+# recorder can lag the controller by this much: ~150 steps measured on a loaded machine).
+RESEND_WINDOW = 2048
 
 
 class ObserverNode(LifecycleNode):
@@ -78,6 +81,9 @@ class ObserverNode(LifecycleNode):
                                  self._on_handover, qos, raw=True)
         if self.failover:   # the last published estimate, to take over from if the active dies
             self.est_dec = C.codec(C.ESTIMATE)
+            self.seen_raw = {}     # step -> payload, the last RESEND_WINDOW steps
+            self.resend_pub = self.create_publisher(C.msg_class(C.ESTIMATE_RESEND.type_name),
+                                                    C.ESTIMATE_RESEND.name, qos)
             self.create_subscription(C.msg_class(C.ESTIMATE.type_name), C.ESTIMATE.name,
                                      self._on_estimate, qos, raw=True)
         self.trigger_configure()
@@ -151,9 +157,13 @@ class ObserverNode(LifecycleNode):
             return          # (the controller refuses and logs it)
         k = stamp // self.Ts_ns
         self.seen_est[k] = vals
+        self.seen_raw[k] = bytes(data)
         if len(self.seen_est) > STANDBY_WINDOW:
             for j in sorted(self.seen_est)[:-STANDBY_WINDOW]:
                 del self.seen_est[j]
+        if len(self.seen_raw) > 2 * RESEND_WINDOW:
+            for j in sorted(self.seen_raw)[:-RESEND_WINDOW]:
+                del self.seen_raw[j]
 
     def fail_over(self) -> None:
         """The active observer's process died (run_graph: SIGUSR1): take over, bumplessly.
@@ -182,6 +192,8 @@ class ObserverNode(LifecycleNode):
         self.other_failed = True
         self.get_logger().warn(f'the active observer stopped: taking over at step {k0} from '
                                f'its estimate of step {ke} (fail-over)')
+        for j in sorted(self.seen_raw):     # for a recorder that had not got them all
+            self.resend_pub.publish(self.seen_raw[j])
         ls.take_over(k0)
         self.want_active = True
         self.trigger_activate()

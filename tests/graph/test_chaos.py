@@ -89,6 +89,13 @@ def test_chaos_sigkill_a_random_node_at_a_random_step(procs, tmp_path, bad_input
             rec = subprocess.run(['bash', script('bag_recover.sh'), str(bag), '--out',
                                   str(fixed)], env=procs.env, capture_output=True, text=True,
                                  timeout=120)
+            if rec.returncode == 1 and k_kill < 1000:
+                # killed before its first chunk (768 KiB, ~530 steps) reached the file: the
+                # tool's answer is "not one complete step", exit 1, and nothing is written
+                assert 'not one complete step' in rec.stderr and not fixed.exists(), rec.stderr
+                outcomes['stopped, recorder killed before its first chunk'] += 1
+                g.stop()
+                continue
             assert rec.returncode == 0, rec.stderr
             bag = fixed
         msgs = list(BagReader(bag).messages())       # finalised (or recovered)
@@ -106,6 +113,8 @@ def test_chaos_sigkill_a_random_node_at_a_random_step(procs, tmp_path, bad_input
         est = [m[2] for m in msgs if m[0] == C.ESTIMATE.name]
         assert len(est) == len(set(est)), what
         outcomes['fail-over, completed' if failover else 'stopped'] += 1
+        if victim == 'recorder':
+            outcomes['of which recorder, recovered'] += 1
         g.stop()
     print(f'chaos: {dict(outcomes)}; stop after the kill: max {max(stops, default=0):.2f} s, '
           f'{sum(d >= 2.0 for d in stops)} of {len(stops)} stops over the 2 s target')

@@ -4,8 +4,8 @@ Not in the paper (issue 10, item 6). Runs ``run_graph.sh`` on the smoke scenario
 ``--steps`` steps (the reference holds its last value, the sensor fault stays on), recorder
 included, and every ``--period`` seconds reads ``/proc/<pid>/status`` (VmRSS) and
 ``/proc/<pid>/fd`` of every node process of the run. At the end it prints, per node, the RSS and
-fd count at the end of the warm-up (``--warmup`` steps, default 10 % of the run) and at the last
-sample, the growth between them, and the targets: RSS growth <= 5 %, fd growth 0. A benchmark,
+fd count at the end of the warm-up (``--warmup`` steps, default 10 % of the run) and their peak
+after it, the growth between them, and the targets: RSS growth <= 5 %, fd growth 0. A benchmark,
 not a test: it prints figures and exits 0 when the run completed (1 if it failed), whatever the
 figures. The samples are kept as CSV (``--csv``).
 """
@@ -161,8 +161,8 @@ def main(argv=None) -> int:  # noqa: C901 (one linear benchmark)
               file=sys.stderr)
     print(f'bench_soak: {a.steps} steps in {wall:.0f} s wall ({a.steps / wall:.0f} steps/s '
           f'with start-up), {len(rows)} samples, warm-up {warmup} steps')
-    print(f'{"process":16s} {"RSS warm-up":>12s} {"RSS end":>9s} {"growth":>8s} '
-          f'{"fds warm-up":>11s} {"fds end":>8s} {"growth":>7s}')
+    print(f'{"process":16s} {"RSS warm-up":>12s} {"RSS peak":>9s} {"growth":>8s} '
+          f'{"fds warm-up":>11s} {"fds peak":>8s} {"growth":>7s}')
     worst_rss, worst_fd = 0.0, 0
     for name in sorted({r[2] for r in rows}):
         mine = [r for r in rows if r[2] == name]
@@ -170,12 +170,16 @@ def main(argv=None) -> int:  # noqa: C901 (one linear benchmark)
         if len(after) < 2:
             print(f'{name:16s} (fewer than 2 samples after the warm-up: run longer)')
             continue
-        base, last = after[0], after[-1]
-        g_rss = 100.0 * (last[3] - base[3]) / base[3]
-        g_fd = last[4] - base[4]
+        # the peak after the warm-up, not the last sample (that one may be taken during the
+        # shutdown, when memory and fds are being released)
+        base = after[0]
+        rss_peak = max(r[3] for r in after)
+        fd_peak = max(r[4] for r in after)
+        g_rss = 100.0 * (rss_peak - base[3]) / base[3]
+        g_fd = fd_peak - base[4]
         worst_rss, worst_fd = max(worst_rss, g_rss), max(worst_fd, g_fd)
-        print(f'{name:16s} {base[3] / 1024:9.1f} MB {last[3] / 1024:6.1f} MB {g_rss:+7.2f}% '
-              f'{base[4]:11d} {last[4]:8d} {g_fd:+7d}')
+        print(f'{name:16s} {base[3] / 1024:9.1f} MB {rss_peak / 1024:6.1f} MB {g_rss:+7.2f}% '
+              f'{base[4]:11d} {fd_peak:8d} {g_fd:+7d}')
     print(f'bench_soak: worst RSS growth after warm-up {worst_rss:+.2f} % (target <= 5 %), '
           f'worst fd growth {worst_fd:+d} (target 0)')
     return 0 if rc == 0 else 1

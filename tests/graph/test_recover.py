@@ -54,9 +54,17 @@ def test_recorder_sigkill_then_bag_recover(procs, tmp_path, bad_inputs):
     share = k / published
     print(f'recorder SIGKILL at >= {published} published steps: {k} complete steps recovered '
           f'({100 * share:.0f} %)')
-    # the recorder writes 768 KiB (uncompressed) chunks, ~530 steps of this bag: what is lost
-    # is at most the chunk in memory, so at least `published - 530` steps come back
-    assert k >= published - 600 and k > 0
+    # Lost: the chunk in the recorder's memory (768 KiB uncompressed, ~530 steps of this bag)
+    # and what it had not yet received (it runs behind the plant: 150-850 steps measured on the
+    # loaded machine). What the file holds complete is all recovered:
+    held = list(BagReader(bag, allow_truncated=True).messages())
+    per = {}
+    for m in held:
+        per[m[2]] = per.get(m[2], 0) + 1
+    k_file = 0
+    while per.get(k_file * 200_000) == len(C.ALL_TOPICS):
+        k_file += 1
+    assert k == k_file > 0
     bad_inputs.add('signal', 'SIGKILL of the recorder\'s process mid-run (smoke run, '
                    f'{published} steps published)',
                    'run_graph: one line naming the recorder (killed by SIGKILL), all nodes stopped, exit '

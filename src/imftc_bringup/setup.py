@@ -25,6 +25,7 @@ setup(
             'swap_observer = imftc_bringup.swap:main',
             'report = imftc_bringup.report:main',
             'foxglove_bridge = imftc_bringup.foxglove_bridge_node:main',
+            'bag_recover = imftc_bringup.bag_recover:main',
         ],
     },
 )

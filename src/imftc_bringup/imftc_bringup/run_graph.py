@@ -1,8 +1,8 @@
 """Run the drive as a ROS 2 node graph and record it to an MCAP bag (scripts/run_graph.sh).
 
     run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
-                 [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
-                 [--foxglove [PORT]] [--foxglove-host HOST] [--foxglove-rate HZ]
+                 [--no-failover] [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
+                 [--logs DIR] [--foxglove [PORT]] [--foxglove-host HOST] [--foxglove-rate HZ]
 
 The processes come from the topology (``imftc_common.topology``): ``--placement`` groups the
 graph's nodes into processes (``all``: one component container with every node, the default,
@@ -16,6 +16,11 @@ serves the run live to Foxglove (``imftc_bringup.foxglove_bridge``; every contra
 decimated to ``--foxglove-rate`` Hz of simulation time, default 50). A busy or invalid port is a
 one-line error, exit 2, before anything starts. Progress (``imftc_common.progress``): one
 updating line on a terminal, a line per 10 % elsewhere, both with steps/s and ETA.
+
+Fail-over (unless ``--no-failover``): a process that dies holding only the active observer
+does not stop the run: the standby observer's process gets SIGUSR1 and that observer takes over
+(imftc_observers.observer_node); an observer that raises hands over by itself. Once both are
+gone, the run stops as without fail-over.
 
 Every process it started is stopped by it (normal end, failure, Ctrl-C, SIGTERM: SIGINT, 5 s
 grace, SIGKILL of the process group). A process that dies is noticed within 0.1 s: the run stops
@@ -37,6 +42,7 @@ import sys
 import time
 
 from imftc_common import topology as T
+from imftc_common.contract import OBSERVER_NAMES as C_OBSERVERS
 
 DEFAULT_PLACEMENT = 'all'
 FOXGLOVE_PORT = 8765
@@ -103,6 +109,8 @@ def parse(argv):
     ap.add_argument('--scenario', required=True)
     ap.add_argument('--observer', required=True)
     ap.add_argument('--no-ftc', action='store_true')
+    ap.add_argument('--no-failover', action='store_true',
+                    help='a stopped active observer stops the run (no standby take-over)')
     ap.add_argument('--out', required=True)
     ap.add_argument('--realtime', default='0')
     ap.add_argument('--placement', default=DEFAULT_PLACEMENT)
@@ -112,7 +120,11 @@ def parse(argv):
                     metavar='PORT')
     ap.add_argument('--foxglove-host', default=None)
     ap.add_argument('--foxglove-rate', default=None, metavar='HZ')
+    ap.add_argument('--logs', default=None,
+                    help='directory of the process logs (default: next to the bag, BAG.logs)')
     ap.add_argument('--null', action='store_true', help=argparse.SUPPRESS)  # bench baseline
+    ap.add_argument('--set', action='append', default=[], metavar='NODE:PARAM:=VALUE',
+                    help='an extra parameter of one node (e.g. a test\'s fault injection)')
     a = ap.parse_args(argv)
     from imftc_common import contract as C
     if a.observer not in C.OBSERVER_NAMES:
@@ -137,6 +149,11 @@ def parse(argv):
         a.groups = T.placement(a.placement)
     except T.PlacementError as e:
         raise Usage(str(e)) from None
+    for spec in a.set:
+        node, _sep, rest = spec.partition(':')
+        if node not in T.BY_NAME or ':=' not in rest or not rest.split(':=')[0]:
+            raise Usage(f"--set '{spec}': expected NODE:PARAM:=VALUE with NODE one of "
+                        f"{', '.join(T.BY_NAME)}")
     check_foxglove(a)
     a.wraps = {}
     for w in a.wrap:
@@ -186,10 +203,17 @@ def node_params(a, scenario: str, out: str) -> dict:
     if a.foxglove is not None:
         p['recorder'].update({'foxglove_port': str(a.foxglove), 'foxglove_host': a.foxglove_host,
                               'foxglove_rate_hz': repr(a.foxglove_rate)})
+    # A process death can be failed over only where an observer has a process of its own
+    # (run_graph signals the standby's process); only then does the standby follow the
+    # estimates, which costs a delivery per step (docs/performance.md).
+    alone = {g[0] for g in a.groups if len(g) == 1}
+    follow = not a.no_failover and any(i.role is T.OBSERVER and i.name in alone for i in T.GRAPH)
     for inst in T.GRAPH:
         if inst.role is T.OBSERVER:
             o = inst.params['observer']
-            p[inst.name] = {'observer': o, 'active': 'true' if o == a.observer else 'false'}
+            p[inst.name] = {'observer': o, 'active': 'true' if o == a.observer else 'false',
+                            'failover': 'false' if a.no_failover else 'true',
+                            'follow_estimates': 'true' if follow else 'false'}
     for inst in T.GRAPH:
         if inst.role is not T.RECORDER:
             p.setdefault(inst.name, {})['null_compute'] = 'true' if a.null else 'false'
@@ -208,6 +232,7 @@ def build_groups(a, scenario: str, out: str, logs: pathlib.Path):
         for n in nodes:
             for k, v in per_node.get(n, {}).items():
                 cmd += ['-p', f'{n}:{k}:={v}']
+            cmd += [x for spec in a.set if spec.partition(':')[0] == n for x in ('-p', spec)]
         label = '+'.join(nodes) if len(nodes) < len(T.GRAPH) else 'all'
         groups.append(Group(nodes, cmd, logs / f'{label}.log'))
     return groups
@@ -290,9 +315,13 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
     scenario = str(pathlib.Path(a.scenario).resolve())
     out = pathlib.Path(a.out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
-    logs = out.with_suffix('.logs')
-    shutil.rmtree(logs, ignore_errors=True)
-    logs.mkdir(parents=True)
+    if a.logs:   # the user's directory: the logs are written into it, nothing is removed
+        logs = pathlib.Path(a.logs).resolve()
+        logs.mkdir(parents=True, exist_ok=True)
+    else:
+        logs = out.with_suffix('.logs')
+        shutil.rmtree(logs, ignore_errors=True)
+        logs.mkdir(parents=True)
     groups = build_groups(a, scenario, str(out), logs)
     stopping = {'sig': None}
 
@@ -314,6 +343,18 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
         watch = LogWatch(next(g.log for g in groups if 'plant' in g.nodes),
                          next(g.log for g in groups if 'recorder' in g.nodes), a.Ts, progress,
                          announce=a.foxglove is not None)
+    # fail-over: which observer is active and which could take over (None: no one left)
+    others = [o for o in C_OBSERVERS if o != a.observer]
+    state = {'active': a.observer, 'standby': None if a.no_failover else others[0]}
+    failed_over = []
+
+    def failover_target(g):
+        """The group holding the standby observer, if `g` held only the active one."""
+        if state['standby'] is None or g.nodes != [f"observer_{state['active']}"]:
+            return None
+        target = next(h for h in groups if f"observer_{state['standby']}" in h.nodes)
+        return target if target.poll() is None else None
+
     try:
         for g in groups:
             g.start(env)
@@ -324,8 +365,18 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                 return 130
             for g in groups:
                 rc = g.poll()
-                if rc is None or rc == 0 and 'recorder' not in g.nodes:
+                if rc is None or rc == 0 and 'recorder' not in g.nodes or g in failed_over:
                     continue   # running, or done with its last step before the recorder
+                standby = failover_target(g) if rc != 0 else None
+                if standby is not None:
+                    # the process held only the active observer: the standby takes over
+                    print(f'run_graph: {g.describe()} {exit_text(rc)}: {g.why()}: failing over '
+                          f"to observer_{state['standby']}",
+                          file=sys.stderr)
+                    standby.signal(signal.SIGUSR1)
+                    failed_over.append(g)
+                    state['active'], state['standby'] = state['standby'], None
+                    continue
                 if rc != 0:
                     print(f'run_graph: {g.describe()} {exit_text(rc)}: {g.why()} '
                           f'(log: {g.log})', file=sys.stderr)
@@ -335,7 +386,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                 deadline = time.monotonic() + 10.0
                 while any(h.poll() is None for h in groups) and time.monotonic() < deadline:
                     time.sleep(0.05)
-                failed = [h for h in groups if h.poll() not in (None, 0)]
+                failed = [h for h in groups if h.poll() not in (None, 0) and h not in failed_over]
                 stop_all(groups)
                 if failed:
                     h = failed[0]

@@ -103,12 +103,22 @@ BY_NAME = {t.name: t for t in ALL_TOPICS}
 
 OBSERVER_NAMES = ('lo', 'ekf')
 
-# Control topic (not recorded): the observer hand-over of a runtime swap. The observer being
-# deactivated publishes its last estimate and the first step it did NOT compute (next_step);
-# the observer being activated starts there from that estimate (bumpless). frame_id = old name.
+# Control topic (not recorded): the observer hand-over of a runtime swap or a fail-over. The
+# observer being deactivated publishes its last estimate and the first step it did NOT compute
+# (next_step); the observer being activated starts there from that estimate (bumpless).
+# failover = 1: the sender stopped on a failure (it raised): the standby takes over at once,
+# without waiting for an activation. frame_id = old name.
 HANDOVER = Topic(
     '/observer/handover', 'sensor_msgs/msg/JointState', 'joint_state',
-    ESTIMATE.fields + ('next_step',), 'last estimate of the deactivated observer')
+    ESTIMATE.fields + ('next_step', 'failover'), 'last estimate of the deactivated observer')
+HANDOVER_NEXT_STEP = len(ESTIMATE.fields)     # index of next_step in a hand-over's values
+# Control topic (not recorded as such): after a fail-over from a dead process, the standby
+# re-sends the estimates of the dead observer it holds, unchanged, for the recorder: a reader
+# slower than the controller may not have received them when the process died (their writer
+# died with it). The recorder writes those it lacks into /observer/estimate, ignores the others.
+ESTIMATE_RESEND = Topic(
+    '/observer/estimate_resend', ESTIMATE.type_name, 'joint_state', ESTIMATE.fields,
+    'estimates of a dead observer, re-sent by its successor')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -155,9 +165,20 @@ _STAMP = struct.Struct('<iI')
 
 
 def stamp_of(data: bytes) -> int:
-    """The header stamp (ns) of any contract payload: every type starts with it."""
-    sec, nsec = _STAMP.unpack_from(data, 4)
+    """The header stamp (ns) of any contract payload: every type starts with it.
+
+    A payload too short to hold one is a ContractError (struct.error is not a ValueError: the
+    recorder, which checks only the envelope, would die of it)."""
+    try:
+        sec, nsec = _STAMP.unpack_from(data, 4)
+    except struct.error:
+        raise ContractError(f'payload of {len(data)} bytes is too short for a stamp') from None
     return sec * NS_PER_S + nsec
+
+
+def _bad_header(data: bytes) -> ContractError:
+    return ContractError(f'encapsulation header {bytes(data[:4]).hex()} '
+                         f'(expected {CDR_HEADER.hex()}: CDR little-endian)')
 
 
 class JointStateCodec:
@@ -197,9 +218,11 @@ class JointStateCodec:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
         start = 12
         end = start + len(self._prefix)
-        if data[:4] != CDR_HEADER or data[start:end] != self._prefix:
+        if data[start:end] != self._prefix:
             raise ContractError(f'field names/frame_id differ from {self.fields} '
                                 f'(frame_id {self.frame_id!r})')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
         values = self._values.unpack_from(data, end)
         sec, nsec = self._stamp.unpack_from(data, 4)
         return stamp_to_ns(sec, nsec), values
@@ -211,6 +234,10 @@ class JointStateAnyFrame:
     def __init__(self, fields, frame_ids):
         self.codecs = {f: JointStateCodec(fields, f) for f in frame_ids}
         self.fields = tuple(fields)
+        sizes = {c.size for c in self.codecs.values()}
+        # the payload size when every frame_id gives the same one ('lo', 'ekf': both strings
+        # pad to 8 bytes), so that an envelope check needs no frame_id; None otherwise
+        self.size = sizes.pop() if len(sizes) == 1 else None
 
     def encoder(self, frame_id: str) -> JointStateCodec:
         return self.codecs[frame_id]
@@ -250,8 +277,10 @@ class Vector3StampedCodec:
     def decode(self, data: bytes):
         if len(data) != self.size:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
-        if data[:4] != CDR_HEADER or data[12:12 + len(self._prefix)] != self._prefix:
-            raise ContractError('unexpected header/frame_id')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
+        if data[12:12 + len(self._prefix)] != self._prefix:
+            raise ContractError('unexpected frame_id (must be empty)')
         sec, nsec = self._stamp.unpack_from(data, 4)
         return stamp_to_ns(sec, nsec), self._values.unpack_from(data, 12 + len(self._prefix))
 
@@ -275,8 +304,10 @@ class WrenchTorqueZCodec:
     def decode(self, data: bytes):
         if len(data) != self.size:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
-        if data[:4] != CDR_HEADER or data[12:12 + len(self._prefix)] != self._prefix:
-            raise ContractError('unexpected header/frame_id')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
+        if data[12:12 + len(self._prefix)] != self._prefix:
+            raise ContractError('unexpected frame_id (must be empty)')
         sec, nsec = self._stamp.unpack_from(data, 4)
         v = self._values.unpack_from(data, 12 + len(self._prefix))
         if any(v[:5]):
@@ -298,8 +329,10 @@ class ClockCodec:
         return CDR_HEADER + self._stamp.pack(sec, nsec)
 
     def decode(self, data: bytes):
-        if len(data) != self.size or data[:4] != CDR_HEADER:
+        if len(data) != self.size:
             raise ContractError(f'expected {self.size} bytes, got {len(data)}')
+        if data[:4] != CDR_HEADER:
+            raise _bad_header(data)
         sec, nsec = self._stamp.unpack_from(data, 4)
         t = stamp_to_ns(sec, nsec)
         return t, (t / NS_PER_S,)
@@ -307,7 +340,7 @@ class ClockCodec:
 
 def codec(topic: Topic):
     """The codec of a topic (observer estimates: a decoder accepting every observer name)."""
-    if topic is ESTIMATE or topic is HANDOVER:
+    if topic is ESTIMATE or topic is HANDOVER or topic is ESTIMATE_RESEND:
         return JointStateAnyFrame(topic.fields, OBSERVER_NAMES)
     if topic.kind == 'joint_state':
         return JointStateCodec(topic.fields)
@@ -324,10 +357,17 @@ def check_finite(topic: Topic, values) -> None:
     """Refuse NaN/inf: a non-finite value must never reach a core object.
 
     One fsum per message: it is non-finite iff some value is (or the sum overflows, which no
-    physical value of this drive comes near); only then is the culprit looked for.
+    physical value of this drive comes near); only then is the culprit looked for. fsum does
+    not return inf/nan for those: it raises ValueError for inf + -inf and OverflowError when a
+    partial sum overflows ([1e308, 1e308]); both mean "not finite" here and must become a
+    ContractError (the lockstep refuses and logs ContractErrors; anything else kills the node).
+    The try costs nothing on the valid path (zero-cost exceptions, Python 3.11).
     """
-    if math.isfinite(math.fsum(values)):
-        return
+    try:
+        if math.isfinite(math.fsum(values)):
+            return
+    except (ValueError, OverflowError):
+        pass
     for name, v in zip(topic.fields, values):
         if not math.isfinite(v):
             raise ContractError(f'{topic.name}: field {name} is {v!r}')

@@ -134,22 +134,44 @@ class Lockstep:
         refused one is logged and the step waits for nothing else, as in the active path)."""
         self._prune(k0)
         for idx, raw in enumerate(self.raw):
-            inp, buf = self.inputs[idx], self.buffers[idx]
+            buf = self.buffers[idx]
             for k in sorted(raw):
-                if k < k0 or k in buf:
-                    continue
-                try:
-                    out = C.decode_checked(inp.topic, self.decoders[idx], raw[k])
-                except C.ContractError as e:
-                    self.refused += 1
-                    self.log.error(f'refused message: {e}')
-                    continue
-                buf[k] = out[1] if len(out) == 2 else (out[1], out[2])
+                if k >= k0 and k not in buf:
+                    v = self._decode_kept(idx, raw[k])
+                    if v is not None:
+                        buf[k] = v
             raw.clear()
         self.next_k = k0
         self.enabled = True
         self.last_progress = time.monotonic()
         self._guarded(self._advance)
+
+    def held_inputs(self, k: int):
+        """The inputs of step k this node holds (standby: decoded and validated now), or None
+        when one of them is missing or refused."""
+        vals = []
+        for idx, inp in enumerate(self.inputs):
+            if k < inp.lag:
+                vals.append(inp.initial)
+                continue
+            v = self.buffers[idx].get(k)
+            if v is None and k in self.raw[idx]:
+                v = self._decode_kept(idx, self.raw[idx][k])
+            if v is None:
+                return None
+            vals.append(v)
+        return vals
+
+    def _decode_kept(self, idx: int, data):
+        """A payload kept while standing by, validated as on the active path (None: refused,
+        and logged)."""
+        try:
+            out = C.decode_checked(self.inputs[idx].topic, self.decoders[idx], data)
+        except C.ContractError as e:
+            self.refused += 1
+            self.log.error(f'refused message: {e}')
+            return None
+        return out[1] if len(out) == 2 else (out[1], out[2])
 
     # -- input path ----------------------------------------------------------------------------
     def _guarded(self, fn, *args):

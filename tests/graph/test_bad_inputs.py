@@ -59,13 +59,13 @@ def test_malformed_scenario_file_in_the_graph(procs, tmp_path, bad_inputs):
     r = subprocess.run(['bash', script('run_graph.sh'), '--scenario', str(bad), '--observer',
                         'lo', '--out', str(tmp_path / 'x.mcap')], env=procs.env,
                        capture_output=True, text=True, timeout=120)
-    line = [ln for ln in r.stderr.splitlines() if 'exited with code 2' in ln]
-    # (one process holding every node by default: the line names them all)
-    assert r.returncode == 1 and len(line) == 1, r.stderr
-    assert 'scenario.bogus: unknown key' in line[0]
+    err = r.stderr.strip()
+    # run_graph loads the scenario itself before it starts any node (the nodes load it the same
+    # way): one line, exit 2, nothing started
+    assert r.returncode == 2 and len(err.splitlines()) == 1, err
+    assert 'scenario.bogus: unknown key' in err and not (tmp_path / 'x.logs').exists()
     bad_inputs.add('file', 'scenario file with an unknown key, given to run_graph.sh',
-                   'the first node to load it exits 2; run_graph names it, stops the others, '
-                   f'exit 1: "{line[0].split(" (log:")[0]}"')
+                   f'exit 2 before any node starts, one line: "{err}"')
 
 
 TOOL_CASES = [

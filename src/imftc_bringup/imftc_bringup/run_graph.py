@@ -355,6 +355,11 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
         target = next(h for h in groups if f"observer_{state['standby']}" in h.nodes)
         return target if target.poll() is None else None
 
+    def fail(text):   # the progress line first: the error is the last line a user sees
+        if progress is not None:
+            progress.close()
+        print(f'run_graph: {text}', file=sys.stderr)
+
     try:
         for g in groups:
             g.start(env)
@@ -378,8 +383,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                     state['active'], state['standby'] = state['standby'], None
                     continue
                 if rc != 0:
-                    print(f'run_graph: {g.describe()} {exit_text(rc)}: {g.why()} '
-                          f'(log: {g.log})', file=sys.stderr)
+                    fail(f'{g.describe()} {exit_text(rc)}: {g.why()} (log: {g.log})')
                     stop_all(groups)
                     return 1
                 # the recorder has every step: the others finish on their own (bounded wait)
@@ -390,8 +394,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                 stop_all(groups)
                 if failed:
                     h = failed[0]
-                    print(f'run_graph: {h.describe()} {exit_text(h.rc)}: {h.why()} '
-                          f'(log: {h.log})', file=sys.stderr)
+                    fail(f'{h.describe()} {exit_text(h.rc)}: {h.why()} (log: {h.log})')
                     return 1
                 if progress is not None:
                     progress.update_to(a.n_steps)

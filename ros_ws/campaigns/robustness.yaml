@@ -22,14 +22,14 @@ axes:
       - [[0.0, 0.0], [0.5, 0.0], [1.5, 40.0], [3.5, 40.0], [4.5, -40.0], [6.0, -40.0]]  # reversal
   - key: 'faults.sensor[3]'
     label: fault
-    names: [harmonic_known, harmonic_unknown, offset_a, gain_b]
+    names: [harmonic_15_35, harmonic_13_41, offset_a, gain_b]
     values:
       - {type: harmonic, channel: alpha_beta, start: 3.0,
          components: [{frequency_hz: 15.0, amplitude: 0.6, phase: 0.0},
-                      {frequency_hz: 35.0, amplitude: 0.4, phase: 0.5}]}          # known tones
+                      {frequency_hz: 35.0, amplitude: 0.4, phase: 0.5}]}          # paper's tones
       - {type: harmonic, channel: alpha_beta, start: 3.0,
          components: [{frequency_hz: 13.0, amplitude: 0.6, phase: 0.0},
-                      {frequency_hz: 41.0, amplitude: 0.4, phase: 0.5}]}          # unknown tones
+                      {frequency_hz: 41.0, amplitude: 0.4, phase: 0.5}]}          # other tones
       - {type: offset, channel: a, start: 3.0, bias: 0.5}
       - {type: gain, channel: b, start: 3.0, gain_error: -0.3}
   - key: [parameter_change.Rs_factor, parameter_change.Rr_factor]

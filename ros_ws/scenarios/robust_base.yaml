@@ -1,7 +1,9 @@
 # Base scenario of the robustness campaign (ros_ws/campaigns/robustness.yaml): 6 s, flux
 # build-up, a speed profile (an axis of the campaign), the EV load, a current-sensor fault from
 # 3 s (an axis), Rs and Rr scaled from 4 s to the end (an axis), seeded sensor noise (an axis).
-# The FTC is configured as in the paper scenario: it is told the frequencies 15 and 35 Hz.
+# The FTC and the observers are configured as in paper.yaml since issue 8, except that the FTC
+# is told no fault frequency (frequencies_hz: auto): resistance-factor adaptation, EKF cold
+# start, detection armed after magnetisation, phase-sensor isolation by the zero sequence.
 scenario: {name: robust_base, duration: 6.0, Ts: 2.0e-4, n_sub: 2, seed: 1}
 motor: {Rs: 1.275, Rr: 5.1498, Ls: 0.4991, Lr: 0.4331, Lm: 0.4331, J: 0.0035, p: 2, f_v: 1.0e-4}
 parameter_change: {start: 4.0, end: 6.0, Rs_factor: 1.5, Rr_factor: 1.5}
@@ -23,8 +25,11 @@ faults:
         - {frequency_hz: 15.0, amplitude: 0.6, phase: 0.0}
         - {frequency_hz: 35.0, amplitude: 0.4, phase: 0.5}
 observers:
-  lo: {tau_p: 1.0e-3}
+  lo: {tau_p: 1.0e-3, gamma_r: 15.0}
   ekf:
+    gamma_r: 15.0
+    p0: [1.0e-2, 1.0e-2, 1.0e-6, 1.0e-6, 1.0e-2]
+    phi_min: 0.2
     q: [1.0e-5, 1.0e-5, 1.0e-8, 1.0e-8, 2.0e-3]
 controller:
   mode: iolc
@@ -34,7 +39,10 @@ ftc:
   fault_class: sensor
   threshold: 0.3
   n_confirm: 5
-  frequencies_hz: [15.0, 35.0]
+  frequencies_hz: auto
   include_dc: true
   q: 1.0e-6
   r: 1.0
+  gamma_r: 100.0
+  arm_delay: 0.2
+  zero_threshold: 0.1

@@ -47,9 +47,9 @@ def test_campaign_table_has_a_row_per_run_with_axes_metrics_and_status(reference
     assert r['axis:Rs_Rr_factor'] == 1.3 and r['axis:fault_hz'] == 25.0
     # the metrics of report.py, the fault-induced deviation against the twin, the wall time
     for k in ('speed_track_rmse_post', 'speed_est_rmse_pre', 'detection_delay', 'false_alarm',
-              'fault_dev_rms', 'wall_s'):
+              'fault_dev_rmse', 'wall_s'):
         assert k in r
-    assert 0 < r['fault_dev_rms'] < 5.0           # the fault moves the speed, it is bounded
+    assert 0 < r['fault_dev_rmse'] < 5.0           # the fault moves the speed, it is bounded
     assert r['detection_delay'] is not None and r['detection_delay'] < 0.05
     twin = next(x for x in rows if x['point'] == 3 and x['observer'] == 'ekf' and x['twin'])
     assert twin['false_alarm'] is False and twin['fault_time'] is None

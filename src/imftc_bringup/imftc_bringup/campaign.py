@@ -6,7 +6,8 @@ A campaign spec (YAML, validated like a scenario; ros_ws/campaigns/) names a bas
 axes over any scenario key; every point of the campaign is the base scenario with one value per
 axis, and every point is run in every variant (observer x FTC on/off) plus, per observer, a
 fault-free twin (the same scenario and seed without its non-noise faults, FTC off): the
-reference of the fault-induced deviation RMS(omega - omega_twin) after onset.
+reference of the fault-induced deviation RMS(omega - omega_twin) after onset (report.py's
+``fault_dev_rmse``).
 
     campaign:
       name: robustness
@@ -348,15 +349,15 @@ def run_task(task, out_dir: str, keep_bags: bool = False, twin_omega=None):
         run = R.load_run(f"{task['key']}.mcap", label=task['key'], payloads=payloads)
         del payloads
         onset = None if task['twin'] else R.fault_onset(run)
-        m = R.compute_metrics(run, onset)
+        twin = None
+        if twin_omega is not None:   # the twin's speed on the same sample grid
+            twin = {'t': run['t'][:len(twin_omega)], 'omega': twin_omega,
+                    'meta': {'label': f"twin of {task['key']}"}}
+        m = R.compute_metrics(run, onset, twin=twin)
         for k, v in m.items():
             if k not in ('label', 'observer', 'ftc'):
                 row[k] = v
         row['ftc_seen'] = m['ftc']
-        if twin_omega is not None and onset is not None and len(twin_omega) == len(run['t']):
-            after = run['t'] >= onset
-            with np.errstate(all='ignore'):
-                row['fault_dev_rms'] = R._rms(run['omega'][after] - twin_omega[after])
         if task['twin']:
             np.save(_twin_path(out_dir, task), run['omega'])
         if m['diverged_at'] is not None:

@@ -23,7 +23,7 @@ B = 2000
 CI_SEED = 20261215
 
 METRICS = (
-    ('fault_dev_rms', 'fault-induced speed deviation RMS(omega - omega_twin) after onset', 'rad/s'),
+    ('fault_dev_rmse', 'fault-induced speed deviation RMS(omega - omega_twin) after onset', 'rad/s'),
     ('speed_track_rmse_post', 'speed-tracking RMSE after the fault', 'rad/s'),
     ('speed_est_rmse_post', 'speed-estimation RMSE after the fault', 'rad/s'),
     ('speed_est_rmse_pre', 'speed-estimation RMSE before the fault', 'rad/s'),
@@ -142,7 +142,7 @@ def write_campaign_report(spec, table, out_dir) -> str:
               '| observer | metric | FTC better in | 95 % CI | median on/off | 95 % CI | n |',
               '|---|---|---|---|---|---|---|']
         for o in spec.observers:
-            for key in ('fault_dev_rms', 'speed_track_rmse_post'):
+            for key in ('fault_dev_rmse', 'speed_track_rmse_post'):
                 wins, ratio = [], []
                 for p in points:
                     on, off = idx.get((p, o, True)), idx.get((p, o, False))
@@ -183,9 +183,9 @@ def write_campaign_report(spec, table, out_dir) -> str:
             continue
         rs = [idx[(p, o, v)] for p in points if (p, o, v) in idx]
         rs.sort(key=lambda r: (r['status'] == 'ok',
-                               -(r.get('fault_dev_rms') or r.get('speed_track_rmse_post') or 0)))
+                               -(r.get('fault_dev_rmse') or r.get('speed_track_rmse_post') or 0)))
         for r in rs[:3]:
-            what = ', '.join(failures(r)) or f"deviation {_fmt(r.get('fault_dev_rms'), 'rad/s')}"
+            what = ', '.join(failures(r)) or f"deviation {_fmt(r.get('fault_dev_rmse'), 'rad/s')}"
             axes = ', '.join(f'{a["label"]} = {_short(spec.value_name(a, val))}'
                              for a, val in zip(spec.axes, spec.points[r['point']]))
             L.append(f'* {_variant_name(o, v)}, point {r["point"]} ({axes}): {what}  ')

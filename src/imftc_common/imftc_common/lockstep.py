@@ -89,7 +89,6 @@ class Lockstep:
             self.pubs[t.name] = node.create_publisher(C.msg_class(t.type_name), t.name, qos)
             dec = C.codec(t)
             self.encoders[t.name] = dec.encoder(frame_id) if hasattr(dec, 'encoder') else dec
-        self.standby_window = STANDBY_WINDOW
         self.last_standby = [-1] * len(self.inputs)
         self.raw = [dict() for _ in self.inputs]   # standby: step -> payload, recent steps
         self.raw_floor = 0
@@ -237,7 +236,7 @@ class Lockstep:
         observer cost ~30 % of the composed graph's throughput)."""
         try:
             stamp = C.stamp_of(data)
-        except Exception:   # shorter than a header: nothing to keep
+        except C.ContractError:   # shorter than a header: nothing to keep
             self.refused += 1
             self.log.error(f'refused message on {self.inputs[idx].topic.name}: not a contract '
                            f'payload ({len(data)} bytes)')
@@ -249,7 +248,7 @@ class Lockstep:
         if k > self.last_standby[idx]:
             self.last_standby[idx] = k
         self.raw[idx][k] = data
-        below = k - self.standby_window
+        below = k - STANDBY_WINDOW
         if below > self.raw_floor:   # amortised O(1): steps leave the window one by one
             for r in self.raw:
                 for old in range(self.raw_floor, below):

@@ -248,8 +248,7 @@ def test_topic_table_is_consistent():
     for t in TOPICS:
         assert C.msg_class(t.type_name).__name__ == t.type_name.split('/')[-1]
         assert len(set(t.fields)) == len(t.fields)
-    assert C.HANDOVER.fields[:C.HANDOVER_NEXT_STEP] == C.ESTIMATE.fields
-    assert C.HANDOVER.fields[C.HANDOVER_NEXT_STEP:] == ('next_step', 'failover')
+    assert set(C.HANDOVER.fields) == set(C.ESTIMATE.fields) | {'next_step', 'failover'}
 
 
 # ---------------------------------------------------------------------------------------------

@@ -74,7 +74,6 @@ import csv
 import json
 import math
 import os
-import struct
 import sys
 import time
 import warnings
@@ -104,30 +103,15 @@ class ReportError(Exception):
 # Decoding: vectorised over all messages of a topic, layout taken from the contract codec
 # ---------------------------------------------------------------------------------------------
 class _Layout:
-    """Byte layout of one (topic, frame_id) payload, found by encoding a probe with the codec.
+    """Byte layout of one (topic, frame_id) payload, from the contract: the numpy dtype naming
+    the stamp and the value fields (contract.payload_dtype) and the constant bytes around them,
+    which let all rows of a topic be validated at once (the check JointStateCodec.decode does
+    per message). Not in the paper."""
 
-    Not in the paper.  The contract's encoder writes a fixed-size payload in which only the
-    stamp (bytes 4..12) and the value doubles vary; every other byte is constant.  Encoding
-    distinctive probe values tells where each value sits, and the constant bytes let all rows
-    of a topic be validated at once (the same check JointStateCodec.decode does per message).
-    """
-
-    def __init__(self, encoder, fields):
-        probe_vals = [1234.5 + 0.015625 * i for i in range(len(fields))]
-        blob = encoder.encode(0, probe_vals)
-        self.size = len(blob)
-        self.offsets = []
-        for v in probe_vals:
-            off = blob.find(struct.pack('<d', v))
-            if off < 0:
-                raise AssertionError('probe value not found in the encoded payload')
-            self.offsets.append(off)
-        const = np.ones(self.size, bool)
-        const[4:12] = False
-        for off in self.offsets:
-            const[off:off + 8] = False
-        self.const_idx = np.flatnonzero(const)
-        self.const_bytes = np.frombuffer(blob, np.uint8)[self.const_idx]
+    def __init__(self, topic, frame_id=''):
+        self.dtype = C.payload_dtype(topic, frame_id)
+        self.size = self.dtype.itemsize
+        self.const_idx, self.const_bytes = C.constant_bytes(topic, frame_id)
 
     def matches(self, rows):
         return (rows[:, self.const_idx] == self.const_bytes).all(axis=1)
@@ -137,12 +121,8 @@ def _layouts(topic):
     """{frame_id: _Layout} of a topic ('' for topics without a variable frame)."""
     codec = C.codec(topic)
     if isinstance(codec, C.JointStateAnyFrame):
-        return {f: _Layout(codec.encoder(f), topic.fields) for f in C.OBSERVER_NAMES}
-    return {'': _Layout(codec, topic.fields)}
-
-
-def _f64(rows, off):
-    return np.ascontiguousarray(rows[:, off:off + 8]).view('<f8')[:, 0]
+        return {f: _Layout(topic, f) for f in codec.codecs}
+    return {'': _Layout(topic)}
 
 
 def _decode_topic(path, topic, payloads):
@@ -171,11 +151,10 @@ def _decode_topic(path, topic, payloads):
             idx = sel[m]
             r = rows[m]
             frame[idx] = fi
-            sec = np.ascontiguousarray(r[:, 4:8]).view('<i4')[:, 0].astype(np.int64)
-            nsec = np.ascontiguousarray(r[:, 8:12]).view('<u4')[:, 0].astype(np.int64)
-            stamps[idx] = sec * C.NS_PER_S + nsec
-            for f, off in zip(topic.fields, lay.offsets):
-                values[f][idx] = _f64(r, off)
+            rec = np.ascontiguousarray(r).view(lay.dtype)[:, 0]
+            stamps[idx] = rec['sec'].astype(np.int64) * C.NS_PER_S + rec['nsec']
+            for f in topic.fields:
+                values[f][idx] = rec[f]
     bad = np.flatnonzero(frame < 0)
     if len(bad):
         i = int(bad[0])

@@ -22,6 +22,8 @@ import time
 from imftc_common import contract as C
 from imftc_common.scenario import ScenarioError, load
 
+_U_A, _U_B, _T_L = C.VOLTAGE.idx.u_alpha, C.VOLTAGE.idx.u_beta, C.LOAD_TORQUE.idx.T_L
+
 
 def build_stages(scn, observer: str, ftc_enabled: bool):
     """The five stages of a run, constructed exactly as the nodes construct them."""
@@ -78,7 +80,7 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
             if tap is not None:
                 tap(k, values)
         if k < N:
-            plant.advance(k, volt[0], volt[1], load_[0])
+            plant.advance(k, volt[_U_A], volt[_U_B], load_[_T_L])
         if progress is not None and (k & 1023) == 0:
             now = time.perf_counter()
             if now >= next_report:

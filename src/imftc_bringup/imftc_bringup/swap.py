@@ -44,7 +44,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
 
     def on_handover(data):
         _stamp, vals, frame = dec.decode(bytes(data))
-        handover['k'] = int(vals[C.HANDOVER_NEXT_STEP])
+        handover['k'] = int(vals[C.HANDOVER.idx.next_step])
         handover['from'] = frame
 
     node.create_subscription(C.msg_class(C.HANDOVER.type_name), C.HANDOVER.name, on_handover,

@@ -27,9 +27,11 @@ value, so a bag is self-describing in any ROS tool.
 """
 from __future__ import annotations
 
+import collections
 import math
+import operator
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 CDR_HEADER = b'\x00\x01\x00\x00'
 NS_PER_S = 1_000_000_000
@@ -42,13 +44,57 @@ class ContractError(ValueError):
 # ---------------------------------------------------------------------------------------------
 # Topics. `fields` is the exact order of JointState names / Vector3 components.
 # ---------------------------------------------------------------------------------------------
+def _as_is(values):
+    return values
+
+
 @dataclass(frozen=True)
 class Topic:
+    """One contract topic. Its values travel as a tuple in `fields` order; code reads them by
+    name through what is generated from `fields` here (never by a literal position), so that
+    reordering `fields` cannot feed a wrong signal anywhere (tests/unit/test_contract.py):
+
+    * ``idx``: the field -> position namespace, ``C.FTC.idx.f_next_alpha`` (an int: on the hot
+      path, bind it once to a module constant; reading it costs what a literal costs);
+    * ``record``: a NamedTuple class, ``C.FTC.record._make(values).f_next_alpha``, for code off
+      the hot path (building one costs ~10x a tuple literal);
+    * ``take(*names)`` / ``put(*names)``: converters between this order and a core object's
+      own positional order (identity, i.e. free, while the two agree);
+    * ``payload_dtype(topic)``: a numpy structured dtype of the CDR payload, for bulk reading.
+    """
     name: str
     type_name: str          # ROS 2 type as 'pkg/msg/Type'
     kind: str               # codec: 'joint_state' | 'vector3' | 'wrench_torque_z' | 'clock'
     fields: tuple = ()
     doc: str = ''
+    idx: tuple = field(init=False, repr=False, compare=False)
+    record: type = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        rec = collections.namedtuple(self.name.strip('/').replace('/', '_') or 'values',
+                                     self.fields, rename=False)
+        object.__setattr__(self, 'record', rec)
+        object.__setattr__(self, 'idx', rec._make(range(len(self.fields))))
+
+    def take(self, *names):
+        """values (this topic's order) -> a tuple whose first positions are `names`: what a core
+        object reading by position expects. The identity while `names` is a prefix of
+        `fields`."""
+        if tuple(names) == self.fields[:len(names)]:
+            return _as_is
+        pos = [self.fields.index(n) for n in names]
+        if len(pos) == 1:
+            return lambda values: (values[pos[0]],)
+        return operator.itemgetter(*pos)
+
+    def put(self, *names):
+        """A tuple in the order `names` (all fields, a producer's own order) -> this topic's
+        order. The identity while the two orders agree."""
+        if sorted(names) != sorted(self.fields):
+            raise ValueError(f'{self.name}: producer fields {names} are not {self.fields}')
+        if tuple(names) == self.fields:
+            return _as_is
+        return operator.itemgetter(*(names.index(n) for n in self.fields))
 
 
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'clock', ('t',), 'simulation time of step k')
@@ -111,7 +157,6 @@ OBSERVER_NAMES = ('lo', 'ekf')
 HANDOVER = Topic(
     '/observer/handover', 'sensor_msgs/msg/JointState', 'joint_state',
     ESTIMATE.fields + ('next_step', 'failover'), 'last estimate of the deactivated observer')
-HANDOVER_NEXT_STEP = len(ESTIMATE.fields)     # index of next_step in a hand-over's values
 # Control topic (not recorded as such): after a fail-over from a dead process, the standby
 # re-sends the estimates of the dead observer it holds, unchanged, for the recorder: a reader
 # slower than the controller may not have received them when the process died (their writer
@@ -205,6 +250,7 @@ class JointStateCodec:
         self._values = struct.Struct('<%dd' % self.n)
         self._tail = b'\x00' * 8  # empty velocity[] and effort[] counts
         self.size = 4 + 8 + len(self._prefix) + self._values.size + 8
+        self.value_offsets = tuple(12 + len(self._prefix) + 8 * i for i in range(self.n))
         self._stamp = struct.Struct('<iI')
 
     def encode(self, stamp_ns: int, values) -> bytes:
@@ -267,6 +313,7 @@ class Vector3StampedCodec:
         self._stamp = struct.Struct('<iI')
         self._values = struct.Struct('<3d')
         self.size = 4 + 8 + len(self._prefix) + 24
+        self.value_offsets = tuple(12 + len(self._prefix) + 8 * i for i in range(3))
 
     def encode(self, stamp_ns: int, values) -> bytes:
         sec, nsec = divmod(stamp_ns, NS_PER_S)
@@ -295,6 +342,7 @@ class WrenchTorqueZCodec:
         self._stamp = struct.Struct('<iI')
         self._values = struct.Struct('<6d')
         self.size = 4 + 8 + len(self._prefix) + 48
+        self.value_offsets = (12 + len(self._prefix) + 40,)    # torque.z
 
     def encode(self, stamp_ns: int, values) -> bytes:
         sec, nsec = divmod(stamp_ns, NS_PER_S)
@@ -320,6 +368,7 @@ class ClockCodec:
 
     fields = ('t',)
     size = 12
+    value_offsets = ()      # t is the stamp itself
 
     def __init__(self):
         self._stamp = struct.Struct('<iI')
@@ -351,6 +400,38 @@ def codec(topic: Topic):
     if topic.kind == 'clock':
         return ClockCodec()
     raise KeyError(topic.kind)
+
+
+def payload_dtype(topic: Topic, frame_id: str = ''):
+    """numpy structured dtype of one CDR payload of `topic` (with that frame_id): 'sec',
+    'nsec' of the stamp and one '<f8' per value field, by name, at the codec's offsets (a
+    Clock has no value field: t is the stamp). Every byte the dtype does not name is constant
+    for the layout (constant_bytes). numpy is imported here only: nodes do not need it."""
+    import numpy as np
+    enc = codec(topic)
+    if isinstance(enc, JointStateAnyFrame):
+        enc = enc.encoder(frame_id)
+    names = list(topic.fields[:len(enc.value_offsets)])
+    return np.dtype({'names': ['sec', 'nsec'] + names,
+                     'formats': ['<i4', '<u4'] + ['<f8'] * len(names),
+                     'offsets': [4, 8] + list(enc.value_offsets), 'itemsize': enc.size})
+
+
+def constant_bytes(topic: Topic, frame_id: str = ''):
+    """(positions, bytes) of the payload bytes that payload_dtype does not name: the same in
+    every valid payload of the layout (header, frame_id, names, counts, padding, zeros)."""
+    import numpy as np
+    dt = payload_dtype(topic, frame_id)
+    enc = codec(topic)
+    if isinstance(enc, JointStateAnyFrame):
+        enc = enc.encoder(frame_id)
+    blob = np.frombuffer(enc.encode(0, [0.0] * len(topic.fields)), np.uint8)
+    const = np.ones(dt.itemsize, bool)
+    for name in dt.names:
+        off = dt.fields[name][1]
+        const[off:off + dt.fields[name][0].itemsize] = False
+    pos = np.flatnonzero(const)
+    return pos, blob[pos]
 
 
 def check_finite(topic: Topic, values) -> None:

@@ -46,6 +46,10 @@ from imftc_observers.stages import ObserverStage
 # Steps of the active observer's estimates the standby keeps to re-send after a fail-over (the
 # recorder can lag the controller by this much: ~150 steps measured on a loaded machine).
 RESEND_WINDOW = 2048
+# the hand-over record by name: an estimate (its fields), then next_step and failover
+_H = C.HANDOVER.idx
+_HANDOVER_OF = C.HANDOVER.put(*C.ESTIMATE.fields, 'next_step', 'failover')
+_EST_OF_HANDOVER = C.HANDOVER.take(*C.ESTIMATE.fields)
 
 
 class ObserverNode(LifecycleNode):
@@ -117,14 +121,14 @@ class ObserverNode(LifecycleNode):
         self.ls.stand_by()
         est = self.last_est if self.last_est is not None else (0.0,) * len(C.ESTIMATE.fields)
         self.handover_pub.publish(self.handover_enc.encode(
-            k0 * self.Ts_ns, est + (float(k0), 1.0 if failover else 0.0)))
+            k0 * self.Ts_ns, _HANDOVER_OF(est + (float(k0), 1.0 if failover else 0.0))))
 
     def _take_over(self):
         vals, frame = self.pending
         self.pending = None
-        k0 = int(vals[C.HANDOVER_NEXT_STEP])
+        k0 = int(vals[_H.next_step])
         if k0 > 0:
-            self.stage.reset(vals[:C.HANDOVER_NEXT_STEP])
+            self.stage.reset(_EST_OF_HANDOVER(vals))
         self.get_logger().info(f'active from step {k0} (hand-over from {frame})')
         self.ls.take_over(k0)
 
@@ -136,13 +140,13 @@ class ObserverNode(LifecycleNode):
             return
         if frame == self.observer:
             return
-        if vals[-1] and self.failover:       # the other one failed: take over now
+        if vals[_H.failover] and self.failover:       # the other one failed: take over now
             self.other_failed = True
             if self.retired or self.ls.enabled:
                 return
             self.pending = (vals, frame)
             self.get_logger().warn(f'{frame} failed before step '
-                                   f'{int(vals[C.HANDOVER_NEXT_STEP])}: taking over')
+                                   f'{int(vals[_H.next_step])}: taking over')
             self.trigger_activate()          # on_activate takes the hand-over
             return
         self.pending = (vals, frame)

@@ -1,9 +1,21 @@
 """Per-sample computation of an observer node (no ROS): FTC-corrected measurement -> estimate."""
 from __future__ import annotations
 
+from imftc_common import contract as C
 from imftc_observers.base import make_observer
 
 _S3 = 3.0 ** 0.5
+# field positions, from the contract's names (module constants: free on the hot path)
+_M, _V, _F = C.CURRENT_MEASURED.idx, C.VOLTAGE.idx, C.FTC.idx
+_M_A, _M_B, _M_Z = _M.i_alpha, _M.i_beta, _M.i_zero
+_U_A, _U_B = _V.u_alpha, _V.u_beta
+_DET, _PHASE = _F.detected, _F.phase
+_FN_A, _FN_B, _DN_A, _DN_B = _F.f_next_alpha, _F.f_next_beta, _F.d_next_alpha, _F.d_next_beta
+# the estimate as step() builds it -> the contract's order
+_EST = C.ESTIMATE.put('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega',
+                      'i_pred_alpha', 'i_pred_beta')
+# an estimate (contract order) -> the observer's state vector order (reset)
+_X_OF_EST = C.ESTIMATE.take('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
 
 
 def two_sensor_current(i_alpha: float, i_beta: float, i_zero: float, phase: int):
@@ -40,16 +52,17 @@ class ObserverStage:
 
     def step(self, meas, volt_prev, ftc_prev):
         o = self.obs
-        o.hold_resistance = ftc_prev[1] > 0.5          # FTC 'detected' (Observer docstring)
-        phase = int(ftc_prev[11]) if len(ftc_prev) > 11 else 0
+        o.hold_resistance = ftc_prev[_DET] > 0.5          # FTC 'detected' (Observer docstring)
+        phase = int(ftc_prev[_PHASE])
         if phase:
-            y_a, y_b = two_sensor_current(meas[0], meas[1], meas[2], phase)
+            y_a, y_b = two_sensor_current(meas[_M_A], meas[_M_B], meas[_M_Z], phase)
         else:
-            y_a, y_b = meas[0] - ftc_prev[4], meas[1] - ftc_prev[5]
-        o.step(y_a, y_b, volt_prev[0], volt_prev[1], ftc_prev[6], ftc_prev[7])
+            y_a, y_b = meas[_M_A] - ftc_prev[_FN_A], meas[_M_B] - ftc_prev[_FN_B]
+        o.step(y_a, y_b, volt_prev[_U_A], volt_prev[_U_B], ftc_prev[_DN_A], ftc_prev[_DN_B])
         x = o.x_hat
-        return (x[0], x[1], x[2], x[3], x[4], o.i_pred[0], o.i_pred[1])
+        return _EST((x[0], x[1], x[2], x[3], x[4], o.i_pred[0], o.i_pred[1]))
 
     def reset(self, est) -> None:
-        """Bumpless take-over: continue from another observer's last published estimate."""
-        self.obs.reset(est[:5])
+        """Bumpless take-over: continue from another observer's last published estimate
+        (contract order)."""
+        self.obs.reset(_X_OF_EST(est)[:5])

@@ -10,6 +10,8 @@ from imftc_common.lockstep import Lockstep
 from imftc_common.node_main import ConfigError, param, progress_printer, run
 from imftc_plant.stages import PlantStage
 
+_U_A, _U_B, _T_L = C.VOLTAGE.idx.u_alpha, C.VOLTAGE.idx.u_beta, C.LOAD_TORQUE.idx.T_L
+
 
 def setup(node, scn):
     plant = PlantStage(scn)
@@ -23,7 +25,7 @@ def setup(node, scn):
     def compute(k, vals):
         volt, load = vals
         if k > 0:
-            plant.advance(k - 1, volt[0], volt[1], load[0])
+            plant.advance(k - 1, volt[_U_A], volt[_U_B], load[_T_L])
         if realtime > 0:   # optional real-time mode: step k is due at t0 + k Ts / factor
             now = time.monotonic()
             if pace['t0'] is None:

@@ -6,8 +6,17 @@ graph and the simulator give bitwise-equal results.
 """
 from __future__ import annotations
 
+from imftc_common import contract as C
 from imftc_plant.faults import DynamicsFaultSource, SensorFaultInjector
 from imftc_plant.motor import InductionMotor
+
+_I_A, _I_B = C.MOTOR_STATE.idx.i_s_alpha, C.MOTOR_STATE.idx.i_s_beta
+# what state_values() / InjectorStage.step() build -> the contract's order
+_STATE = C.MOTOR_STATE.put('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega',
+                           'theta', 'torque_e', 'Rs', 'Rr')
+_MEAS = C.CURRENT_MEASURED.put('i_alpha', 'i_beta', 'i_zero')
+# SensorFaultInjector.last_error() is (e_alpha, e_beta, e_a, e_b, e_c) (faults.py)
+_TRUTH = C.FAULT_TRUTH.put('e_alpha', 'e_beta', 'e_a', 'e_b', 'e_c', 'f_s1', 'f_s2')
 
 
 class PlantStage:
@@ -27,7 +36,7 @@ class PlantStage:
         """/motor/state values at t_k (contract.MOTOR_STATE.fields order)."""
         x = self.motor.x
         c = self.motor.coeffs
-        return (x[0], x[1], x[2], x[3], x[4], x[5], self.motor.torque_e(), c.Rs, c.Rr)
+        return _STATE((x[0], x[1], x[2], x[3], x[4], x[5], self.motor.torque_e(), c.Rs, c.Rr))
 
     def advance(self, k: int, u_a: float, u_b: float, T_L: float) -> None:
         """Integrate from t_k to t_k+1 with voltage(k), load(k), Rs/Rr(t_k) and f_s(t_k) held."""
@@ -47,9 +56,9 @@ class InjectorStage:
     def step(self, k: int, state):
         """From /motor/state(k): (/motor/current_measured values, /fault/truth values)."""
         t = k * self.Ts
-        m_a, m_b = self.inj.measure(t, state[0], state[1])
+        m_a, m_b = self.inj.measure(t, state[_I_A], state[_I_B])
         f1, f2 = self.f_s(t)
         err = self.inj.last_error()
         # zero sequence of the three sensors: the true phase currents of the star-connected
         # machine sum to zero, so (m_a + m_b + m_c)/3 is the mean of the sensor errors
-        return (m_a, m_b, (err[2] + err[3] + err[4]) / 3.0), err + (f1, f2)
+        return _MEAS((m_a, m_b, (err[2] + err[3] + err[4]) / 3.0)), _TRUTH(err + (f1, f2))

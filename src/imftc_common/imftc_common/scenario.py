@@ -25,6 +25,8 @@ import pathlib
 import typing
 from dataclasses import dataclass, field
 
+from imftc_common.checks import is_finite_number
+
 NS_PER_S = 1_000_000_000
 
 
@@ -117,7 +119,7 @@ class RunParams:
     seed: int = 1
 
     def validate(self, prefix: str = 'scenario') -> None:
-        if not (math.isfinite(self.Ts) and self.Ts > 0):
+        if not (is_finite_number(self.Ts) and self.Ts > 0):
             raise ValueError(f'{prefix}.Ts: must be > 0, got {self.Ts!r}')
         ns = self.Ts * NS_PER_S
         if abs(ns - round(ns)) > 1e-6 or round(ns) < 1000:
@@ -125,7 +127,7 @@ class RunParams:
                              f'got {self.Ts!r}')
         if self.Ts > 1e-3:
             raise ValueError(f'{prefix}.Ts: {self.Ts} s is too long for a drive (max 1 ms)')
-        if not (math.isfinite(self.duration) and self.duration > 0):
+        if not (is_finite_number(self.duration) and self.duration > 0):
             raise ValueError(f'{prefix}.duration: must be > 0, got {self.duration!r}')
         if self.duration / self.Ts > 5e6:
             raise ValueError(f'{prefix}.duration: more than 5e6 steps')
@@ -158,7 +160,7 @@ class ParameterChange:
             raise ValueError(f'{prefix}.end: must be >= start')
         for k in ('Rs_factor', 'Rr_factor'):
             v = getattr(self, k)
-            if not (math.isfinite(v) and v > 0):
+            if not (is_finite_number(v) and v > 0):
                 raise ValueError(f'{prefix}.{k}: must be > 0, got {v!r}')
 
     def factors(self, t: float):
@@ -178,7 +180,7 @@ class LoadParams:
         if self.model not in ('vehicle', 'constant'):
             raise ValueError(f"{prefix}.model: expected 'vehicle' or 'constant', "
                              f'got {self.model!r}')
-        if not math.isfinite(self.torque):
+        if not is_finite_number(self.torque):
             raise ValueError(f'{prefix}.torque: must be finite')
 
 
@@ -190,9 +192,9 @@ class OpenLoopParams:
     frequency_hz: float = 50.0
 
     def validate(self, prefix: str = 'controller.open_loop') -> None:
-        if not (math.isfinite(self.amplitude) and self.amplitude >= 0):
+        if not (is_finite_number(self.amplitude) and self.amplitude >= 0):
             raise ValueError(f'{prefix}.amplitude: must be >= 0')
-        if not (math.isfinite(self.frequency_hz) and self.frequency_hz >= 0):
+        if not (is_finite_number(self.frequency_hz) and self.frequency_hz >= 0):
             raise ValueError(f'{prefix}.frequency_hz: must be >= 0')
 
 

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imftc_common.checks import is_finite_number
+
 FAULT_CLASSES = ('sensor', 'dynamics')
 
 
@@ -96,7 +98,7 @@ class FTCParams:
         if self.fault_class not in FAULT_CLASSES:
             raise ValueError(f'{prefix}.fault_class: expected one of {FAULT_CLASSES}, '
                              f'got {self.fault_class!r}')
-        if not (math.isfinite(self.threshold) and self.threshold > 0):
+        if not (is_finite_number(self.threshold) and self.threshold > 0):
             raise ValueError(f'{prefix}.threshold: must be > 0, got {self.threshold!r}')
         if not (isinstance(self.n_confirm, int) and self.n_confirm >= 1):
             raise ValueError(f'{prefix}.n_confirm: must be an integer >= 1')
@@ -111,15 +113,15 @@ class FTCParams:
             if self.phasor:
                 raise ValueError(f'{prefix}.phasor: not available with frequencies_hz: auto '
                                  '(the identified tones may be of either sequence)')
-            if not (math.isfinite(self.ident_window) and 0.05 <= self.ident_window <= 1.0):
+            if not (is_finite_number(self.ident_window) and 0.05 <= self.ident_window <= 1.0):
                 raise ValueError(f'{prefix}.ident_window: must be in [0.05, 1] s, '
                                  f'got {self.ident_window!r}')
-            if not (math.isfinite(self.tone_min_amplitude) and self.tone_min_amplitude > 0):
+            if not (is_finite_number(self.tone_min_amplitude) and self.tone_min_amplitude > 0):
                 raise ValueError(f'{prefix}.tone_min_amplitude: must be > 0, '
                                  f'got {self.tone_min_amplitude!r}')
         else:
             for f in self.frequencies_hz:
-                if not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0):
+                if not (is_finite_number(f) and f > 0):
                     raise ValueError(f'{prefix}.frequencies_hz: each must be > 0, got {f!r}')
         if not self.frequencies_hz and not self.include_dc:
             raise ValueError(f'{prefix}.frequencies_hz: empty and include_dc false: '
@@ -128,17 +130,17 @@ class FTCParams:
             raise ValueError(f'{prefix}.phasor: must be true or false, got {self.phasor!r}')
         for key in ('q', 'r'):
             v = getattr(self, key)
-            if not (math.isfinite(v) and v > 0):
+            if not (is_finite_number(v) and v > 0):
                 raise ValueError(f'{prefix}.{key}: must be > 0, got {v!r}')
-        if not (math.isfinite(self.zero_threshold) and self.zero_threshold >= 0):
+        if not (is_finite_number(self.zero_threshold) and self.zero_threshold >= 0):
             raise ValueError(f'{prefix}.zero_threshold: must be >= 0 A (0: off), '
                              f'got {self.zero_threshold!r}')
-        if not (math.isfinite(self.isolation_window) and self.isolation_window > 0):
+        if not (is_finite_number(self.isolation_window) and self.isolation_window > 0):
             raise ValueError(f'{prefix}.isolation_window: must be > 0 s, '
                              f'got {self.isolation_window!r}')
-        if not (math.isfinite(self.arm_delay) and self.arm_delay >= 0):
+        if not (is_finite_number(self.arm_delay) and self.arm_delay >= 0):
             raise ValueError(f'{prefix}.arm_delay: must be >= 0 s, got {self.arm_delay!r}')
-        if not (math.isfinite(self.gamma_r) and self.gamma_r >= 0):
+        if not (is_finite_number(self.gamma_r) and self.gamma_r >= 0):
             raise ValueError(f'{prefix}.gamma_r: must be >= 0 (0: off), got {self.gamma_r!r}')
 
     @property

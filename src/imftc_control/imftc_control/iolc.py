@@ -100,6 +100,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from imftc_common.checks import finite_number, positive
 from imftc_plant.motor import MotorCoeffs, MotorParams
 
 _BUILDUP_BANDWIDTH = 500.0  # 1/s, current-loop bandwidth of the flux-build-up law
@@ -126,10 +127,7 @@ class IOLCParams:
     def validate(self, prefix: str = 'controller') -> None:
         """Raise ValueError('controller.<key>: reason') for an unusable value."""
         for key in ('lambda_phi', 'lambda_w', 'Vdc', 'phi_min'):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) \
-                    or not math.isfinite(v) or v <= 0:
-                raise ValueError(f'{prefix}.{key}: must be a finite number > 0, got {v!r}')
+            finite_number(getattr(self, key), f'{prefix}.{key}', '> 0', positive)
         for key in ('integral', 'zoh_compensation'):
             v = getattr(self, key)
             if not isinstance(v, bool):
@@ -200,9 +198,7 @@ class IOLC:
         motor.validate()
         params = IOLCParams() if params is None else params
         params.validate()
-        if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) \
-                or not math.isfinite(Ts) or Ts <= 0:
-            raise ValueError(f'controller.Ts: must be a finite number > 0, got {Ts!r}')
+        finite_number(Ts, 'controller.Ts', '> 0', positive)
         self.motor = motor
         self.params = params
         self.Ts = float(Ts)

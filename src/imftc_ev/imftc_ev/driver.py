@@ -37,8 +37,9 @@ paper's squared output h1 = phi_ra^2 + phi_rb^2 (eq. 19), its reference is phi^2
 from __future__ import annotations
 
 import bisect
-import math
 from dataclasses import dataclass
+
+from imftc_common.checks import finite_number, is_finite_number
 
 __all__ = ['ReferenceParams', 'Driver', 'DEFAULT_POINTS']
 
@@ -82,18 +83,15 @@ class ReferenceParams:
             raise ValueError(f'{prefix}.points: must be a non-empty sequence of (t, omega_ref) '
                              f'pairs, got {pts!r}')
         for i, (t, w) in enumerate(pts):
-            if not (math.isfinite(t) and math.isfinite(w)):
+            if not (is_finite_number(t) and is_finite_number(w)):
                 raise ValueError(f'{prefix}.points: point {i} must be finite, got {(t, w)!r}')
             if i > 0 and not t > pts[i - 1][0]:
                 raise ValueError(f'{prefix}.points: times must be strictly increasing, point {i} '
                                  f't={t!r} <= {pts[i - 1][0]!r}')
         for key, lo_ok in (('phi_ref', lambda v: v > 0), ('flux_rise_time', lambda v: v >= 0),
                            ('smoothing', lambda v: v >= 0)):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or not lo_ok(v):
-                rel = '> 0' if key == 'phi_ref' else '>= 0'
-                raise ValueError(f'{prefix}.{key}: must be a finite number {rel}, got {v!r}')
+            finite_number(getattr(self, key), f'{prefix}.{key}',
+                          '> 0' if key == 'phi_ref' else '>= 0', lo_ok)
 
 
 

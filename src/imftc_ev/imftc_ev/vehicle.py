@@ -98,6 +98,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from imftc_common.checks import finite_number
 __all__ = ['VehicleParams', 'Vehicle', 'shaft_inertia', 'magic_formula', 'magic_formula_slope',
            'slip_ratio', 'road_load', 'coupling_gain']
 
@@ -136,10 +137,7 @@ class VehicleParams:
     def validate(self, prefix: str = 'vehicle') -> None:
         """Raise ValueError('vehicle.<key>: reason') for impossible values. Not in the paper."""
         def num(key):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f'{prefix}.{key}: must be a finite number, got {v!r}')
-            return v
+            return finite_number(getattr(self, key), f'{prefix}.{key}')
 
         for key in ('M_v', 'R_w', 'G', 'g', 'B', 'C', 'v_eps', 'v_roll'):
             if not num(key) > 0:

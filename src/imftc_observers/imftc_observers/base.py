@@ -50,6 +50,7 @@ import dataclasses
 import math
 from typing import Any, List, Mapping, Optional, Sequence, Tuple
 
+from imftc_common.checks import finite_number, is_finite_number, non_negative, positive
 ESTIMATE_NAMES = ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
 N_ESTIMATE = 5
 OBSERVER_NAMES = ('lo', 'ekf')
@@ -155,14 +156,11 @@ def resistance_step(kappa: float, e: complex, i_pred: complex, phi_pred: complex
 
 def check_resistance_params(p, prefix: str) -> None:
     """gamma_r >= 0 (0: off) and 0 < r_factor_min <= 1 <= r_factor_max (observer params)."""
-    v = p.gamma_r
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-        raise ValueError(f'{prefix}.gamma_r: must be a finite number >= 0 (0: off), got {v!r}')
+    finite_number(p.gamma_r, f'{prefix}.gamma_r', '>= 0 (0: off)', non_negative)
     lo, hi = p.r_factor_min, p.r_factor_max
-    if not (isinstance(lo, (int, float)) and math.isfinite(lo) and 0 < lo <= 1):
+    if not (is_finite_number(lo) and 0 < lo <= 1):
         raise ValueError(f'{prefix}.r_factor_min: must be in (0, 1], got {lo!r}')
-    if not (isinstance(hi, (int, float)) and math.isfinite(hi) and hi >= 1):
-        raise ValueError(f'{prefix}.r_factor_max: must be a finite number >= 1, got {hi!r}')
+    finite_number(hi, f'{prefix}.r_factor_max', '>= 1', lambda v: v >= 1)
 
 
 def check_state(x_hat: Sequence[float], who: str) -> List[float]:
@@ -181,9 +179,7 @@ def check_state(x_hat: Sequence[float], who: str) -> List[float]:
 
 def check_Ts(Ts: float) -> float:
     """Validate the sample period."""
-    if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
-        raise ValueError(f'observer.Ts: must be a finite number > 0, got {Ts!r}')
-    return float(Ts)
+    return float(finite_number(Ts, 'observer.Ts', '> 0', positive))
 
 
 def params_from_mapping(cls, cfg: Mapping[str, Any], prefix: str):

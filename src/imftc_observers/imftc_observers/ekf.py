@@ -40,12 +40,12 @@ a consistent filter) are exposed for consistency tests and for the FTC residual.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from imftc_common.checks import finite_number, is_finite_number
 from .base import Observer, check_resistance_params, check_state, resistance_step
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
@@ -103,17 +103,13 @@ class EKFParams:
                 raise ValueError(f'{prefix}.{key}: must be a sequence of {n} numbers '
                                  f'(diagonal), got {v!r}')
             for j, e in enumerate(v):
-                if isinstance(e, bool) or not isinstance(e, (int, float)) \
-                        or not math.isfinite(e):
-                    raise ValueError(f'{prefix}.{key}: element {j} must be a finite number, '
-                                     f'got {e!r}')
+                finite_number(e, f'{prefix}.{key}', what=f'element {j} ')
                 if strict and e <= 0:
                     raise ValueError(f'{prefix}.{key}: element {j} must be > 0, got {e!r}')
                 if not strict and e < 0:
                     raise ValueError(f'{prefix}.{key}: element {j} must be >= 0, got {e!r}')
         check_resistance_params(self, prefix)
-        if isinstance(self.phi_min, bool) or not isinstance(self.phi_min, (int, float)) \
-                or not math.isfinite(self.phi_min) or self.phi_min < 0:
+        if not is_finite_number(self.phi_min) or self.phi_min < 0:
             raise ValueError(f'{prefix}.phi_min: must be a number >= 0 (0: off), '
                              f'got {self.phi_min!r}')
 

@@ -87,6 +87,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+from imftc_common.checks import finite_number
 from .base import Observer, check_resistance_params, check_state, resistance_step
 
 __all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
@@ -136,10 +137,7 @@ class LOParams:
     def validate(self, prefix: str = 'observer.lo') -> None:
         """Raise ValueError('observer.lo.<key>: reason')."""
         def num(key):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f'{prefix}.{key}: must be a finite number, got {v!r}')
-            return v
+            return finite_number(getattr(self, key), f'{prefix}.{key}')
         if num('k') <= 0:
             raise ValueError(f'{prefix}.k: pole multiplier must be > 0 (>= 1 for a faster '
                              f'observer than the motor), got {self.k!r}')

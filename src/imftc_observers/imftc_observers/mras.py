@@ -48,6 +48,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+from imftc_common.checks import finite_number, positive
 from .base import Observer, check_state
 
 
@@ -61,9 +62,7 @@ class MRASParams:
 
     def validate(self, prefix: str = 'observers.mras') -> None:
         for k in ('omega_b', 'omega_c', 'phi_min'):
-            v = getattr(self, k)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f'{prefix}.{k}: must be a finite number > 0, got {v!r}')
+            finite_number(getattr(self, k), f'{prefix}.{k}', '> 0', positive)
 
 
 class MRASObserver(Observer):

@@ -58,6 +58,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from imftc_common.checks import finite_number
 from .motor import clarke, inverse_clarke
 
 TWO_PI = 2.0 * math.pi
@@ -97,9 +98,7 @@ def _is_real(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
-def _check_finite(v, key: str) -> None:
-    if not (_is_real(v) and math.isfinite(v)):
-        raise ValueError(f'{key}: must be a finite number, got {v!r}')
+_check_finite = finite_number      # (v, key): the one finite-number check (imftc_common.checks)
 
 
 def _check_window(start, end, prefix: str) -> None:

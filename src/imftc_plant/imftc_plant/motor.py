@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from imftc_common.checks import finite_number, is_finite_number, positive
+
 N_STATE = 6
 STATE_NAMES = ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega', 'theta')
 TWO_PI = 2.0 * math.pi
@@ -43,12 +45,10 @@ class MotorParams:
     def validate(self, prefix: str = 'motor') -> None:
         """Raise ValueError('<key>: reason') for physically impossible values."""
         for key in ('Rs', 'Rr', 'Ls', 'Lr', 'Lm', 'J'):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f'{prefix}.{key}: must be a finite number > 0, got {v!r}')
+            finite_number(getattr(self, key), f'{prefix}.{key}', '> 0', positive)
         if not (isinstance(self.p, int) and self.p >= 1):
             raise ValueError(f'{prefix}.p: pole pairs must be an integer >= 1, got {self.p!r}')
-        if not (math.isfinite(self.f_v) and self.f_v >= 0):
+        if not (is_finite_number(self.f_v) and self.f_v >= 0):
             raise ValueError(f'{prefix}.f_v: must be finite and >= 0, got {self.f_v!r}')
         if self.Lm ** 2 >= self.Ls * self.Lr:
             raise ValueError(f'{prefix}.Lm: Lm^2 must be < Ls*Lr (sigma > 0), '

@@ -20,8 +20,9 @@ case "$observer" in lo|ekf) ;; *) echo "reobserve: unknown observer '$observer' 
 [ -f "$bag" ] || { echo "reobserve: bag not found: $bag" >&2; exit 2; }
 source "$ROOT/scripts/env.sh" || exit 1
 source "$ROOT/scripts/lib.sh"
-scenario=$(python -m imftc_bringup.bagtools scenario "$bag") || exit 2
 work="${out%.mcap}.logs"; rm -rf "$work"; mkdir -p "$work"; trap "imftc_stop_all 5" EXIT
+# the bag's scenario, next to the logs (the nodes read it; nothing is left in /tmp)
+scenario=$(python -m imftc_bringup.bagtools scenario "$bag" "$work") || exit 2
 trap 'echo "reobserve: interrupted" >&2; exit 130' INT TERM
 inst="$ROOT/ros_ws/install"; params="$ROOT/ros_ws/params/graph.yaml"
 common=(--params-file "$params" -p "scenario:=$scenario")

@@ -91,9 +91,9 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         from imftc_common.scenario import ScenarioError
         try:
             port = int(a.foxglove) if a.foxglove.lstrip('-').isdigit() else a.foxglove
-            scn, _path = bag_scenario(a.bag)
-            live = F.serve_run(scn, [C.BY_NAME[t] for t in topics], host=a.foxglove_host,
-                               port=port, rate_hz=a.foxglove_rate)
+            with bag_scenario(a.bag) as (scn, _path):
+                live = F.serve_run(scn, [C.BY_NAME[t] for t in topics], host=a.foxglove_host,
+                                   port=port, rate_hz=a.foxglove_rate)
         except (BagError, ScenarioError, F.BridgeConfigError) as e:
             print(f'replay: --foxglove: {e}', file=sys.stderr)
             return 2

@@ -1,4 +1,4 @@
-"""MCAP bag layer (imftc_common.bag): rosbag2 compatibility, round trip, crash and signal safety.
+"""MCAP bag layer (imftc_common.bag): rosbag2 compatibility, round trip, crash safety.
 
 Not physics: every comparison here is exact (CDR is a lossless byte encoding and the formats are
 byte strings), so no tolerances are needed.  Test payloads are produced with ``rosbags``' own CDR
@@ -44,7 +44,6 @@ from imftc_common.bag import (  # noqa: E402
     BagWriter,
     message_definition,
     offered_qos_profiles_yaml,
-    qos_profiles_yaml,
     type_hash,
 )
 
@@ -135,18 +134,10 @@ def make_messages(steps=60, dt_ns=1_000_000, t0_ns=5 * 10**9):
     return out
 
 
-QOS = {
-    '/clock': offered_qos_profiles_yaml(history='keep_last', depth=1),
-    '/motor/state': offered_qos_profiles_yaml(),
-    '/motor/current_measured': offered_qos_profiles_yaml(reliability='best_effort'),
-    '/ev/load_torque': offered_qos_profiles_yaml(durability='transient_local'),
-}
-
-
 def write_bag(path, msgs, **kw):
     with BagWriter(path, **kw) as bag:
         for topic, type_name in TYPES.items():
-            bag.add_topic(topic, type_name, QOS[topic])
+            bag.add_topic(topic, type_name)
         for topic, t, m in msgs:
             bag.write(topic, t, exact_cdr(m))
     return path
@@ -226,11 +217,11 @@ def test_unknown_types_fail_with_one_line_naming_the_type():
         type_hash('sensor_msgs/msg/NoSuchType')
 
 
-def test_qos_yaml_is_yaml_cpp_dump_of_jazzy_profile():
+def test_qos_yaml_is_yaml_cpp_dump_of_the_contract_profile():
     # qos.cpp convert<rclcpp::QoS>::encode, version 9, serialised by YAML::Dump (no final newline)
-    assert offered_qos_profiles_yaml(history='keep_last', depth=10) == (
-        '- history: keep_last\n'
-        '  depth: 10\n'
+    assert offered_qos_profiles_yaml() == (
+        '- history: keep_all\n'
+        '  depth: 0\n'
         '  reliability: reliable\n'
         '  durability: volatile\n'
         '  deadline:\n'
@@ -244,30 +235,16 @@ def test_qos_yaml_is_yaml_cpp_dump_of_jazzy_profile():
         '    sec: 9223372036\n'
         '    nsec: 854775807\n'
         '  avoid_ros_namespace_conventions: false')
-    y = offered_qos_profiles_yaml(reliability=2, durability='TRANSIENT_LOCAL', history='keep_all',
-                                  deadline=(1, 500), lifespan=2_500_000_000,
-                                  liveliness='manual_by_topic',
-                                  avoid_ros_namespace_conventions=True)
-    (q,) = parse_qos(y)  # rosbags' parser (the one it uses for MCAP channel metadata)
+    (q,) = parse_qos(offered_qos_profiles_yaml())  # rosbags' parser (MCAP channel metadata)
     assert (q.history.name, q.reliability.name, q.durability.name, q.liveliness.name) == (
-        'KEEP_ALL', 'BEST_EFFORT', 'TRANSIENT_LOCAL', 'MANUAL_BY_TOPIC')
-    assert (tuple(q.deadline), tuple(q.lifespan)) == ((1, 500), (2, 500_000_000))
-    assert q.avoid_ros_namespace_conventions is True
-    assert qos_profiles_yaml([]) == '[]'
-    with pytest.raises(ValueError, match='^reliability:'):
-        offered_qos_profiles_yaml(reliability='sometimes')
-    with pytest.raises(ValueError, match='^deadline:'):
-        offered_qos_profiles_yaml(deadline=1.5)
-
-
-def test_qos_from_rclpy_profile():
-    from rclpy.duration import Duration
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    p = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
-                   durability=DurabilityPolicy.TRANSIENT_LOCAL, deadline=Duration(seconds=2))
-    y = qos_profiles_yaml([p])
-    assert y.startswith('- history: keep_last\n  depth: 5\n  reliability: best_effort\n'
-                        '  durability: transient_local\n  deadline:\n    sec: 2\n    nsec: 0\n')
+        'KEEP_ALL', 'RELIABLE', 'VOLATILE', 'AUTOMATIC')
+    # it is the contract's QoS (the one every data topic is published with)
+    from imftc_common import contract as C
+    p = C.qos_profile()
+    assert (p.history.name, p.reliability.name, p.durability.name, p.depth) == (
+        'KEEP_ALL', 'RELIABLE', 'VOLATILE', 0)
+    other = offered_qos_profiles_yaml(dict(C.QOS_SETTINGS, history='keep_last', depth=5))
+    assert other.startswith('- history: keep_last\n  depth: 5\n')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -317,7 +294,7 @@ def test_schemas_and_channel_metadata(bag_path):
         assert schema.name == TYPES[ch.topic]
         assert schema.data.decode() == message_definition(schema.name)
         assert set(ch.metadata) == {'offered_qos_profiles', 'topic_type_hash'}
-        assert ch.metadata['offered_qos_profiles'] == QOS[ch.topic]
+        assert ch.metadata['offered_qos_profiles'] == offered_qos_profiles_yaml()
         assert ch.metadata['topic_type_hash'] == type_hash(schema.name)
         assert ch.metadata['topic_type_hash'] == TS.hash_rihs01(schema.name)
     assert summary.statistics.message_count == 4 * 60
@@ -361,18 +338,15 @@ def test_bagreader_round_trip(bag_path, msgs):
         got = list(r.messages())
         assert got == [(t, TYPES[t], s, exact_cdr(m)) for t, s, m in msgs]
         assert [g[0] for g in r.messages(['/clock'])] == ['/clock'] * 60
-        assert r.definition('/motor/state') == message_definition('sensor_msgs/msg/JointState')
-        assert r.qos('/clock')[0]['history'] == 'keep_last'
         assert not r.truncated
 
 
-@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
-def test_out_of_order_writes_come_back_in_log_time_order(tmp_path, compression):
+def test_out_of_order_writes_come_back_in_log_time_order(tmp_path):
     """Same order as mcap's own reader: by log time, ties in file order."""
-    path = tmp_path / f'ooo_{compression}.mcap'
+    path = tmp_path / 'ooo.mcap'
     rng = np.random.default_rng(7)
     stamps = [int(x) for x in rng.integers(0, 50, size=400)]  # many ties, random order
-    with BagWriter(path, compression=compression, chunk_size=512) as bag:
+    with BagWriter(path, chunk_size=512) as bag:
         bag.add_topic('/a', 'rosgraph_msgs/msg/Clock')
         bag.add_topic('/b', 'rosgraph_msgs/msg/Clock')
         for i, s in enumerate(stamps):
@@ -459,13 +433,12 @@ CHILD = textwrap.dedent('''
     import os, signal, sys
     sys.path.insert(0, {src!r})
     from imftc_common.bag import BagWriter
-    bag = BagWriter({path!r}, chunk_size=1 << 30)   # chunks only on flush()
-    bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
     payload = {payload!r}
+    # a message record is 31 bytes + its payload: a chunk is written every 1000 messages
+    bag = BagWriter({path!r}, chunk_size=1000 * (31 + len(payload)))
+    bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
     for i in range(3000):
         bag.write('/clock', i, payload)
-        if i % 1000 == 999:
-            bag.flush()
     for i in range(3000, 3500):     # in memory only: lost by the kill
         bag.write('/clock', i, payload)
     os.kill(os.getpid(), signal.SIGKILL)
@@ -482,14 +455,14 @@ def test_killed_writer_leaves_complete_chunks(tmp_path):
     assert proc.returncode == -signal.SIGKILL
     r = BagReader(path, allow_truncated=True)
     got = [s for _t, _ty, s, _d in r.messages()]
-    assert got == list(range(3000))  # three flushed chunks survive, the 500 in memory do not
+    assert got == list(range(3000))  # three written chunks survive, the 500 in memory do not
     assert r.stop_reason is not None  # it reached the end of the file without a footer
     with pytest.raises(BagError, match='truncated'):
         BagReader(path)
 
 
 # ---------------------------------------------------------------------------------------------
-# writer life cycle, signals, errors
+# writer life cycle, errors
 # ---------------------------------------------------------------------------------------------
 
 def test_close_is_idempotent_and_write_after_close_fails(tmp_path):
@@ -517,83 +490,6 @@ def test_close_is_idempotent_and_write_after_close_fails(tmp_path):
             bag.write('/clock', 1, b'\x12\x34\x56\x78')
 
 
-def test_close_from_signal_handler_during_writes(tmp_path):
-    """A SIGALRM handler calls close() while the main thread is writing."""
-    path = tmp_path / 'sig.mcap'
-    bag = BagWriter(path, chunk_size=4096)
-    bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
-    payload = exact_cdr(Clock(clock=stamp(3)))
-    old = signal.signal(signal.SIGALRM, lambda *_: (bag.close(), bag.close()))
-    written = 0
-    try:
-        signal.setitimer(signal.ITIMER_REAL, 0.05)
-        for i in range(50_000_000):
-            try:
-                bag.write('/clock', i, payload)
-            except BagError:
-                break
-            written += 1
-        else:
-            pytest.fail('the signal never closed the bag')
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-    bag.close()
-    assert bag.closed and written > 0
-    r = BagReader(path)
-    assert r.counts() == {'/clock': written}
-    assert [m[2] for m in r.messages()] == list(range(written))
-
-
-class Boom(Exception):
-    pass
-
-
-def test_exceptions_from_signal_handlers_never_corrupt_the_file(tmp_path):
-    """Exceptions raised at arbitrary points inside write()/flush() (like KeyboardInterrupt)."""
-    path = tmp_path / 'boom.mcap'
-    bag = BagWriter(path, chunk_size=2048)
-    bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
-    bag.add_topic('/motor/state', 'sensor_msgs/msg/JointState')
-    armed = [False]
-
-    def handler(*_):
-        if armed[0]:
-            armed[0] = False  # one shot: the test's own bookkeeping is never interrupted
-            raise Boom
-
-    payloads = [exact_cdr(Clock(clock=stamp(i))) for i in range(64)]
-    ok, maybe = set(), set()
-    old = signal.signal(signal.SIGALRM, handler)
-    try:
-        signal.setitimer(signal.ITIMER_REAL, 0.0002, 0.0002)
-        for i in range(40_000):
-            topic = '/clock' if i % 2 else '/motor/state'
-            try:
-                armed[0] = True
-                bag.write(topic, i, payloads[i % 64])
-                if i % 997 == 0:
-                    bag.flush()
-                armed[0] = False
-                ok.add(i)
-            except Boom:
-                maybe.add(i)
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-        armed[0] = False
-    bag.close()
-    assert len(maybe) > 10, 'the timer should have interrupted some writes'
-    got = [m[2] for m in BagReader(path).messages()]
-    assert len(got) == len(set(got)), 'no message may be duplicated'
-    assert ok <= set(got) <= ok | maybe
-    with open(path, 'rb') as f:
-        assert sum(1 for r in StreamReader(f, validate_crcs=True).records
-                   if type(r).__name__ == 'Message') == len(got)
-    with AnyReader([path]) as ar:
-        assert sum(1 for _ in ar.messages()) == len(got)
-
-
 def test_metadata_records(tmp_path):
     path = tmp_path / 'meta.mcap'
     info = {'scenario': 'sensor_fault', 'observer': 'ekf', 'Ts_ns': '100000'}
@@ -602,8 +498,6 @@ def test_metadata_records(tmp_path):
         bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
         for k in range(50):
             bag.write('/clock', k, exact_cdr(Clock(clock=stamp(k))))
-        with pytest.raises(BagError, match='reserved'):
-            bag.add_metadata('rosbag2', {})
         with pytest.raises(BagError, match='strings'):
             bag.add_metadata('x', {'n': 1})
     assert BagReader(path).metadata() == {'imftc_run': info}

@@ -17,9 +17,15 @@ rosbag2 (``ros2 bag info/play x.mcap``), Foxglove, the ``rosbags`` library and
   YAML); it is optional for readers (rosbag2 ``read_metadata`` rebuilds everything from the
   Statistics record and the channels when it is absent), so it is not written here.
 
-Differences from rosbag2, on purpose: chunks are zstd-compressed by default and carry CRCs (rosbag2
+Differences from rosbag2, on purpose: chunks are zstd-compressed (level 3) and carry CRCs (rosbag2
 defaults to uncompressed chunks without CRC), the data section CRC is written, and each channel's
 messages get a sequence number 1, 2, 3, ... (rosbag2 writes 0).
+
+Only what the project uses is here (issue 11): the writer of the recorder, the simulator and the
+tools (``BagWriter(path, overwrite=True)``, one QoS profile, zstd) with its disk-full behaviour,
+and the reader of the report, replayer, bag_recover and reobserve. Why the writer and the reader
+are home-made instead of ``mcap.writer.Writer`` / ``mcap.reader.make_reader``: measured speed
+(docs/performance.md, ``scripts/bench_bag.sh``) and, for the writer, the bytes of every bag.
 
 Payloads are complete CDR byte strings (4-byte encapsulation header ``00 01 00 00`` and a
 little-endian XCDR1 body); this module never serialises.  Beware:
@@ -30,11 +36,11 @@ for some messages, 8 extra trailing bytes (a JointState with empty velocity/effo
 Crash behaviour of :class:`BagWriter`: the Header, Schema and Channel records are written to the
 file as soon as a topic is added, and every finished chunk is written together with its Message
 Index records in one ``pwrite``; the chunk being filled lives in memory only.  A writer that is
-killed (SIGKILL, OOM, power cut without ``fsync=True``) therefore leaves a file without summary or
+killed (SIGKILL, OOM, power cut) therefore leaves a file without summary or
 footer whose complete chunks are all readable by a non-seeking reader
 (``mcap.stream_reader.StreamReader``, ``mcap.reader.NonSeekingReader`` until it reaches the cut, or
 ``BagReader(path, allow_truncated=True)``); lost are the messages of the chunk in progress (at most
-``chunk_size`` bytes, or since the last :meth:`BagWriter.flush`) and any chunk whose write was cut.
+``chunk_size`` bytes) and any chunk whose write was cut.
 Seeking readers (rosbag2, ``rosbags``, ``mcap.reader.SeekingReader``) need the footer and refuse
 such a file; rewrite it with :class:`BagReader` + :class:`BagWriter` to repair it.
 """
@@ -43,12 +49,9 @@ from __future__ import annotations
 
 import heapq
 import json
-import operator
 import os
 import re
 import struct
-import sys
-import threading
 import zlib
 from array import array
 from typing import Dict, Iterable, Iterator, List, Optional, Tuple
@@ -72,6 +75,8 @@ from mcap.opcode import Opcode
 from mcap.stream_reader import StreamReader
 import mcap
 
+from imftc_common.contract import QOS_SETTINGS
+
 __all__ = [
     'BagError',
     'BagReader',
@@ -79,8 +84,6 @@ __all__ = [
     'INFINITE_DURATION',
     'message_definition',
     'offered_qos_profiles_yaml',
-    'parse_offered_qos_profiles',
-    'qos_profiles_yaml',
     'type_hash',
 ]
 
@@ -88,7 +91,6 @@ _PROJECT_VERSION = '0.1.0'
 LIBRARY = f'imftc/{_PROJECT_VERSION} (imftc_common.bag; mcap-python/{mcap.__version__})'
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
-_U64_MAX = (1 << 64) - 1
 
 #: RMW_DURATION_INFINITE as rmw reports it for unset deadline/lifespan/lease: {sec, nsec}.
 INFINITE_DURATION = (9223372036, 854775807)
@@ -255,163 +257,24 @@ def type_hash(type_name: str) -> str:
 # QoS YAML (rosbag2_storage/src/rosbag2_storage/qos.cpp, metadata version 9)
 # --------------------------------------------------------------------------------------------
 
-# rmw enum value -> rmw_qos_*_policy_to_str() string (rosbag2 writes 'unknown' for UNKNOWN).
-_HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
-_RELIABILITY = {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
-                4: 'best_available'}
-_DURABILITY = {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
-               4: 'best_available'}
-_LIVELINESS = {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
-               5: 'best_available'}
-
-
-def _policy(key: str, value, table: Dict[int, str]) -> str:
-    """Policy given as rmw string, rmw integer or rclpy enum -> rmw string.  Not in the paper."""
-    if isinstance(value, str):
-        s = value.strip().lower()
-        if s.startswith(key + '_'):  # tolerate e.g. 'RELIABILITY_RELIABLE'
-            s = s[len(key) + 1:]
-        if s in table.values():
-            return s
-    else:
-        try:
-            s = table.get(operator.index(value))
-        except TypeError:
-            s = None
-        if s is not None:
-            return s
-    raise ValueError(f'{key}: unknown policy {value!r} (one of {sorted(table.values())})')
-
-
-def _duration(key: str, value) -> Tuple[int, int]:
-    """(sec, nsec) tuple, integer nanoseconds or an object with ``.nanoseconds`` -> (sec, nsec)."""
-    if hasattr(value, 'nanoseconds'):
-        value = value.nanoseconds
-    if isinstance(value, (tuple, list)) and len(value) == 2:
-        try:
-            sec, nsec = operator.index(value[0]), operator.index(value[1])
-        except TypeError:
-            raise ValueError(f'{key}: sec and nsec must be integers, got {value!r}') from None
-    else:
-        try:
-            sec, nsec = divmod(operator.index(value), 1_000_000_000)
-        except TypeError:
-            raise ValueError(f'{key}: expected (sec, nsec) or integer nanoseconds, '
-                             f'got {value!r}') from None
-    if not (0 <= sec <= _U64_MAX and 0 <= nsec <= _U64_MAX):
-        raise ValueError(f'{key}: out of range {value!r}')
-    return sec, nsec
-
-
-def _profile_fields(reliability='reliable', durability='volatile', history='keep_all', depth=0,
-                    deadline=INFINITE_DURATION, lifespan=INFINITE_DURATION,
-                    liveliness='automatic', liveliness_lease_duration=INFINITE_DURATION,
-                    avoid_ros_namespace_conventions=False) -> str:
-    """One profile as yaml-cpp emits it inside a block sequence (without the leading '- ')."""
-    try:
-        depth = operator.index(depth)
-    except TypeError:
-        raise ValueError(f'depth: expected an integer, got {depth!r}') from None
-    if not 0 <= depth <= _U64_MAX:
-        raise ValueError(f'depth: out of range {depth}')
-    if not isinstance(avoid_ros_namespace_conventions, (bool, int)):
-        raise ValueError('avoid_ros_namespace_conventions: expected a bool, '
-                         f'got {avoid_ros_namespace_conventions!r}')
-    lines = [
-        f'history: {_policy("history", history, _HISTORY)}',
-        f'  depth: {depth}',
-        f'  reliability: {_policy("reliability", reliability, _RELIABILITY)}',
-        f'  durability: {_policy("durability", durability, _DURABILITY)}',
-    ]
-    for key, value in (('deadline', deadline), ('lifespan', lifespan)):
-        sec, nsec = _duration(key, value)
-        lines += [f'  {key}:', f'    sec: {sec}', f'    nsec: {nsec}']
-    lines.append(f'  liveliness: {_policy("liveliness", liveliness, _LIVELINESS)}')
-    sec, nsec = _duration('liveliness_lease_duration', liveliness_lease_duration)
-    lines += ['  liveliness_lease_duration:', f'    sec: {sec}', f'    nsec: {nsec}']
-    lines.append('  avoid_ros_namespace_conventions: '
-                 + ('true' if avoid_ros_namespace_conventions else 'false'))
-    return '\n'.join(lines)
-
-
-def offered_qos_profiles_yaml(reliability='reliable', durability='volatile', history='keep_all',
-                              depth=0, deadline=INFINITE_DURATION, lifespan=INFINITE_DURATION,
-                              liveliness='automatic',
-                              liveliness_lease_duration=INFINITE_DURATION,
-                              avoid_ros_namespace_conventions=False) -> str:
-    """Channel metadata ``offered_qos_profiles`` for one offered profile, as rosbag2 Jazzy writes.
+def offered_qos_profiles_yaml(settings=None) -> str:
+    """Channel metadata ``offered_qos_profiles`` of the contract's one profile, as rosbag2 Jazzy
+    writes it.
 
     Not in the paper.  ``serialize_rclcpp_qos_vector`` = ``YAML::Dump`` of a sequence of maps
     with keys history, depth, reliability, durability, deadline{sec,nsec}, lifespan{sec,nsec},
     liveliness, liveliness_lease_duration{sec,nsec}, avoid_ros_namespace_conventions, in that
-    order; version 9 writes policies as rmw strings (``keep_all``, ``reliable``, ``volatile``,
-    ``automatic``, ...); 2-space block indentation; no trailing newline.  Policies may be given
-    as those strings, as rmw integers or as rclpy enums; durations as (sec, nsec), integer
-    nanoseconds or an rclpy Duration.  Defaults for the durations are RMW_DURATION_INFINITE
-    (what rmw reports for "not set").  Raises ValueError("<key>: <reason>").
+    order; version 9 writes policies as rmw strings; 2-space block indentation; no trailing
+    newline.  Unset durations are RMW_DURATION_INFINITE (what rmw reports for "not set").
+    ``settings``: contract.QOS_SETTINGS (the default).
     """
-    return '- ' + _profile_fields(reliability, durability, history, depth, deadline, lifespan,
-                                  liveliness, liveliness_lease_duration,
-                                  avoid_ros_namespace_conventions)
-
-
-def _profile_kwargs(profile) -> dict:
-    """dict of offered_qos_profiles_yaml() keywords, or an rclpy QoSProfile -> keywords."""
-    if isinstance(profile, dict):
-        return profile
-    kw = {}
-    for key in ('reliability', 'durability', 'history', 'depth', 'deadline', 'lifespan',
-                'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions'):
-        if not hasattr(profile, key):
-            raise ValueError(f'qos: {profile!r} has no attribute {key!r}')
-        kw[key] = getattr(profile, key)
-    return kw
-
-
-def qos_profiles_yaml(profiles: Iterable) -> str:
-    """``offered_qos_profiles`` for several offering publishers (rosbag2 stores one per endpoint).
-
-    Not in the paper.  Each item is a dict of :func:`offered_qos_profiles_yaml` keywords or an
-    rclpy QoSProfile (e.g. ``TopicEndpointInfo.qos_profile``).  An empty list gives ``[]``.
-    """
-    items = ['- ' + _profile_fields(**_profile_kwargs(p)) for p in profiles]
-    return '\n'.join(items) if items else '[]'
-
-
-def parse_offered_qos_profiles(text: str) -> List[dict]:
-    """Inverse of :func:`qos_profiles_yaml` (accepts the version 8 integer form too).
-
-    Not in the paper.  Returns dicts with rmw strings for the policies and (sec, nsec) tuples.
-    """
-    import yaml  # python3-yaml, a declared dependency; only needed for reading QoS back
-
-    if not text:
-        return []
-    items = yaml.safe_load(text) or []
-    tables = {'history': _HISTORY, 'reliability': _RELIABILITY, 'durability': _DURABILITY,
-              'liveliness': _LIVELINESS}
-    out = []
-    for item in items:
-        d = dict(item)
-        for key, table in tables.items():
-            if key in d:
-                d[key] = _policy(key, d[key], table)
-        for key in ('deadline', 'lifespan', 'liveliness_lease_duration'):
-            if isinstance(d.get(key), dict):
-                d[key] = (int(d[key]['sec']), int(d[key]['nsec']))
-        out.append(d)
-    return out
-
-
-def _qos_to_yaml(qos) -> str:
-    """add_topic's ``qos`` argument -> YAML string.  Not in the paper."""
-    if qos is None:
-        return offered_qos_profiles_yaml()
-    if isinstance(qos, str):
-        return qos
-    if isinstance(qos, (list, tuple)):
-        return qos_profiles_yaml(qos)
-    return qos_profiles_yaml([qos])
+    q = QOS_SETTINGS if settings is None else settings
+    sec, nsec = INFINITE_DURATION
+    inf = f'\n    sec: {sec}\n    nsec: {nsec}'
+    return (f"- history: {q['history']}\n  depth: {q['depth']}\n"
+            f"  reliability: {q['reliability']}\n  durability: {q['durability']}\n"
+            f'  deadline:{inf}\n  lifespan:{inf}\n  liveliness: automatic\n'
+            f'  liveliness_lease_duration:{inf}\n  avoid_ros_namespace_conventions: false')
 
 
 # --------------------------------------------------------------------------------------------
@@ -421,7 +284,6 @@ def _qos_to_yaml(qos) -> str:
 _MSG_HEADER = struct.Struct('<BQHIQQ')      # opcode, length, channel, sequence, log, publish
 _MSG_INDEX_HEADER = struct.Struct('<BQHI')  # opcode, length, channel, records byte length
 _CHUNK_HEADER = struct.Struct('<BQQQQI')    # opcode, length, start, end, uncompressed size, crc
-_LITTLE = sys.byteorder == 'little'
 
 
 def _record_bytes(record) -> bytes:
@@ -429,28 +291,6 @@ def _record_bytes(record) -> bytes:
     rb = RecordBuilder()
     record.write(rb)
     return rb.end()
-
-
-def _u64_array_bytes(values: array) -> bytes:
-    """array('Q') -> little-endian bytes."""
-    if not _LITTLE:  # pragma: no cover - all supported targets are little-endian
-        values = array('Q', values)
-        values.byteswap()
-    return values.tobytes()
-
-
-class _Chunk:
-    """The chunk being filled: one (channel, sequence, log_time, cdr) tuple per message.
-
-    Each write is a single list.append, so an exception raised by a signal handler at any
-    bytecode boundary leaves the chunk consistent (the message is either in or out).
-    """
-
-    __slots__ = ('recs', 'size')
-
-    def __init__(self) -> None:
-        self.recs: list = []
-        self.size = 0
 
 
 class _ChunkEntry:
@@ -462,81 +302,30 @@ class _ChunkEntry:
         self.index, self.counts, self.start, self.end = index, counts, start, end
 
 
-class _Registry:
-    """Immutable snapshot of schemas and channels; replaced by one assignment in add_topic."""
-
-    __slots__ = ('chan_of', 'types', 'schemas', 'channels')
-
-    def __init__(self, chan_of=None, types=None, schemas=None, channels=None):
-        self.chan_of: Dict[str, int] = dict(chan_of or {})    # topic -> channel id
-        self.types: Dict[str, str] = dict(types or {})        # topic -> type name
-        self.schemas: Dict[str, Schema] = dict(schemas or {})  # type name -> Schema
-        self.channels: Dict[int, Channel] = dict(channels or {})
-
-
-class _Pending:
-    """Roll-back information for a file append that may be interrupted by an exception.
-
-    Exactly one of ``entry`` (chunk), ``reg`` (topic) or ``meta`` (metadata) is set: the object
-    whose single assignment/append is the commit point of the operation.
-    """
-
-    __slots__ = ('fpos', 'chunk', 'entry', 'reg', 'meta')
-
-    def __init__(self, fpos, chunk, entry=None, reg=None, meta=None):
-        self.fpos, self.chunk, self.entry, self.reg, self.meta = fpos, chunk, entry, reg, meta
-
-
 class BagWriter:
     """Chunked, indexed MCAP writer with the ROS 2 profile (rosbag2-compatible).
 
     Not in the paper (recording infrastructure).  Usage::
 
-        with BagWriter('run.mcap') as bag:
+        with BagWriter('run.mcap', overwrite=True) as bag:
             bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
             bag.write('/clock', stamp_ns, cdr_bytes)
 
     ``write`` stores ``log_time = publish_time = stamp_ns`` and a per-channel sequence number
-    (1, 2, ...; uint32, wrapping).  Messages are buffered per chunk and a chunk (compressed
-    ``zstd``/``lz4``/``none``, CRC-checked) is written with its Message Index records in one
-    ``pwrite`` once its messages reach ``chunk_size`` bytes, on :meth:`flush` or on
-    :meth:`close`.  ``close`` writes DataEnd, the summary (schemas, channels, Statistics, Chunk
-    Indexes, Summary Offsets), the Footer and the closing magic.
-
-    Safety: ``close()`` is idempotent and may be called from a signal handler, including one that
-    interrupts ``write()`` on the same thread (the close then happens when that write returns).
-    An exception raised inside any method (e.g. KeyboardInterrupt) never leaves a torn record:
-    a half-done chunk write is truncated away and redone at the next flush/close.  Calls from
-    several threads are serialised by a lock.  See the module docstring for what survives a kill.
+    (1, 2, ...; uint32, wrapping).  Messages are buffered per chunk and a chunk (zstd,
+    CRC-checked) is written with its Message Index records in one ``pwrite`` once its messages
+    reach ``chunk_size`` bytes or on :meth:`close`, which then writes DataEnd, the summary
+    (schemas, channels, Statistics, Chunk Indexes, Metadata Indexes, Summary Offsets), the Footer
+    and the closing magic.  ``close()`` is idempotent.  A write the file system refuses (disk
+    full) leaves the file ending after its last complete record and raises BagError (see
+    _fail_write).  See the module docstring for what survives a kill.
     """
 
-    def __init__(self, path, compression: Optional[str] = 'zstd',
-                 chunk_size: int = DEFAULT_CHUNK_SIZE, *, compression_level: Optional[int] = None,
-                 overwrite: bool = False, fsync: bool = False, library: str = LIBRARY):
+    def __init__(self, path, *, overwrite: bool = False, chunk_size: int = DEFAULT_CHUNK_SIZE):
         self.path = os.fspath(path)
-        comp = (compression or 'none').lower()
-        if comp in ('none', ''):
-            self._compression, self._compress = '', None
-        elif comp == 'zstd':
-            import zstandard
-            cctx = zstandard.ZstdCompressor(level=3 if compression_level is None
-                                            else compression_level, write_content_size=True)
-            self._compression, self._compress = 'zstd', cctx.compress
-        elif comp == 'lz4':
-            import lz4.frame
-            level = 0 if compression_level is None else compression_level
-            self._compression = 'lz4'
-            self._compress = lambda data: lz4.frame.compress(data, compression_level=level)
-        else:
-            raise ValueError(f"compression: expected 'zstd', 'lz4' or 'none', got {compression!r}")
-        try:
-            chunk_size = operator.index(chunk_size)
-        except TypeError:
-            raise ValueError(f'chunk_size: expected an integer, got {chunk_size!r}') from None
-        if chunk_size < 1:
-            raise ValueError(f'chunk_size: must be >= 1, got {chunk_size}')
-        self._chunk_size = chunk_size
-        self._fsync = bool(fsync)
+        import zstandard
+        self._compress = zstandard.ZstdCompressor(level=3, write_content_size=True).compress
+        self._chunk_size = int(chunk_size)
         flags = os.O_WRONLY | os.O_CREAT | getattr(os, 'O_CLOEXEC', 0)
         flags |= os.O_TRUNC if overwrite else os.O_EXCL
         try:
@@ -546,19 +335,19 @@ class BagWriter:
                 from None
         except OSError as e:
             raise BagError(f'{self.path}: cannot create ({e.strerror})') from None
-        self._lock = threading.RLock()
-        self._busy = False
-        self._close_requested = False
         self._closed = False
-        self._pending: Optional[_Pending] = None
         self._fpos = (0, 0)            # (file position, crc32 of everything written so far)
-        self._reg = _Registry()
+        self._chan_of: Dict[str, int] = {}        # topic -> channel id
+        self._types: Dict[str, str] = {}          # topic -> type name
+        self._schemas: Dict[str, Schema] = {}     # type name -> Schema
+        self._channels: Dict[int, Channel] = {}
         self._seq: List[int] = [0]     # indexed by channel id
-        self._chunk = _Chunk()
+        self._recs: list = []          # the chunk being filled: (channel, seq, log_time, cdr)
+        self._size = 0
         self._done: List[_ChunkEntry] = []
-        self._meta: Tuple[MetadataIndex, ...] = ()
+        self._meta: List[MetadataIndex] = []
         try:
-            self._append(MCAP_MAGIC + _record_bytes(Header(profile='ros2', library=library)))
+            self._append(MCAP_MAGIC + _record_bytes(Header(profile='ros2', library=LIBRARY)))
         except BaseException:
             if self._fd is not None:     # (a refused write has closed it already)
                 os.close(self._fd)
@@ -566,7 +355,6 @@ class BagWriter:
             self._closed = True
             raise
 
-    # -- context manager -------------------------------------------------------------------
     def __enter__(self) -> 'BagWriter':
         return self
 
@@ -575,10 +363,9 @@ class BagWriter:
 
     @property
     def closed(self) -> bool:
-        """True once the file is finalised (or closing failed); write() then raises BagError."""
+        """True once the file is finalised (or a write failed); write() then raises BagError."""
         return self._closed
 
-    # -- file appends with roll-back ---------------------------------------------------------
     def _append(self, blob: bytes) -> None:
         """pwrite ``blob`` at the current end; self._fpos moves only when all of it is written."""
         pos, crc = self._fpos
@@ -589,8 +376,6 @@ class BagWriter:
                 n = os.pwrite(self._fd, view, off)
                 view = view[n:]
                 off += n
-            if self._fsync:
-                os.fsync(self._fd)
         except OSError as e:
             self._fail_write(pos, e)
         self._fpos = (off, zlib.crc32(blob, crc))
@@ -609,7 +394,6 @@ class BagWriter:
             pass
         fd, self._fd = self._fd, None
         self._closed = True
-        self._pending = None
         try:
             os.close(fd)
         except OSError:
@@ -618,175 +402,90 @@ class BagWriter:
                        'keeps every chunk written before it (scripts/bag_recover.sh finalises '
                        'it)') from None
 
-    def _recover(self) -> None:
-        """Undo a file append that an exception interrupted (see _finish_chunk / add_topic)."""
-        p = self._pending
-        if p is None:
-            return
-        if p.entry is not None and self._done and self._done[-1] is p.entry:
-            self._pending = None       # the chunk commit completed
-            return
-        if p.reg is not None and self._reg is p.reg:
-            self._pending = None       # the topic registration completed
-            return
-        if p.meta is not None and self._meta is p.meta:
-            self._pending = None       # the metadata record completed
-            return
-        os.ftruncate(self._fd, p.fpos[0])
-        self._fpos = p.fpos
-        if p.entry is not None and self._chunk is not p.chunk:
-            # put the unwritten chunk back, followed by anything written since
-            p.chunk.recs.extend(self._chunk.recs)
-            p.chunk.size += self._chunk.size
-            self._chunk = p.chunk
-        self._pending = None
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagError(f'{self.path}: writer is closed')
 
-    # -- topics --------------------------------------------------------------------------------
-    def add_topic(self, topic: str, type_name: str, qos=None, *,
-                  topic_type_hash: Optional[str] = None) -> int:
-        """Register ``topic`` of ``type_name``; returns its MCAP channel id.
+    def add_topic(self, topic: str, type_name: str) -> int:
+        """Register ``topic`` of ``type_name`` (contract QoS); returns its MCAP channel id.
 
-        Not in the paper.  ``qos``: None (a reliable/volatile/keep_all profile), a YAML string
-        from :func:`offered_qos_profiles_yaml`, a dict of its keywords, an rclpy QoSProfile, or
-        a list of those (one per offering publisher).  Writes the Schema (once per type) and
-        Channel records immediately.  Adding the same topic again with the same type returns
-        the existing id.
+        Not in the paper.  Writes the Schema (once per type) and Channel records immediately.
+        Adding the same topic again with the same type returns the existing id.
         """
+        self._check_open()
         if not isinstance(topic, str) or not topic:
             raise BagError(f'{self.path}: topic must be a non-empty string, got {topic!r}')
         full = _normalise_type(type_name)
-        with self._lock:
-            self._busy = True
-            try:
-                self._check_open()
-                reg = self._reg
-                if topic in reg.chan_of:
-                    if reg.types[topic] != full:
-                        raise BagError(f'{self.path}: topic {topic} already added with type '
-                                       f'{reg.types[topic]}, not {full}')
-                    return reg.chan_of[topic]
-                metadata = {
-                    'offered_qos_profiles': _qos_to_yaml(qos),
-                    'topic_type_hash': (type_hash(full) if topic_type_hash is None
-                                        else topic_type_hash),
-                }
-                new = _Registry(reg.chan_of, reg.types, reg.schemas, reg.channels)
-                blob = b''
-                schema = new.schemas.get(full)
-                if schema is None:
-                    schema = Schema(id=len(new.schemas) + 1, name=full, encoding='ros2msg',
-                                    data=message_definition(full).encode('utf-8',
-                                                                         'surrogateescape'))
-                    new.schemas[full] = schema
-                    blob += _record_bytes(schema)
-                ch = len(new.channels) + 1
-                if ch > 0xFFFF:
-                    raise BagError(f'{self.path}: too many channels')
-                channel = Channel(id=ch, topic=topic, message_encoding='cdr',
-                                  schema_id=schema.id, metadata=metadata)
-                new.channels[ch] = channel
-                new.chan_of[topic] = ch
-                new.types[topic] = full
-                blob += _record_bytes(channel)
-                while len(self._seq) <= ch:
-                    self._seq.append(0)
-                self._recover()
-                self._pending = _Pending(self._fpos, self._chunk, reg=new)
-                self._append(blob)
-                self._reg = new          # commit point
-                self._pending = None
-                return ch
-            finally:
-                self._busy = False
-                if self._close_requested:
-                    self._close_locked()
+        if topic in self._chan_of:
+            if self._types[topic] != full:
+                raise BagError(f'{self.path}: topic {topic} already added with type '
+                               f'{self._types[topic]}, not {full}')
+            return self._chan_of[topic]
+        metadata = {'offered_qos_profiles': offered_qos_profiles_yaml(),
+                    'topic_type_hash': type_hash(full)}
+        blob = b''
+        schema = self._schemas.get(full)
+        if schema is None:
+            schema = Schema(id=len(self._schemas) + 1, name=full, encoding='ros2msg',
+                            data=message_definition(full).encode('utf-8', 'surrogateescape'))
+            blob += _record_bytes(schema)
+        ch = len(self._channels) + 1
+        channel = Channel(id=ch, topic=topic, message_encoding='cdr', schema_id=schema.id,
+                          metadata=metadata)
+        self._append(blob + _record_bytes(channel))
+        self._schemas[full] = schema
+        self._channels[ch] = channel
+        self._chan_of[topic] = ch
+        self._types[topic] = full
+        self._seq.append(0)
+        return ch
 
     def topics(self) -> Dict[str, str]:
         """{topic: type name} of the registered topics."""
-        return dict(self._reg.types)
+        return dict(self._types)
 
     def add_metadata(self, name: str, data: Dict[str, str]) -> None:
         """Write an MCAP Metadata record ``name`` with string key/values (indexed in the summary).
 
-        Not in the paper (run provenance: scenario, observer, ...).  Written immediately, outside
-        chunks.  The name 'rosbag2' is reserved: rosbag2 parses that record as its own metadata.
+        Not in the paper (run provenance: the scenario).  Written immediately, outside chunks.
         """
-        if not isinstance(name, str) or not name:
-            raise BagError(f'{self.path}: metadata name must be a non-empty string, got {name!r}')
-        if name == 'rosbag2':
-            raise BagError(f"{self.path}: metadata name 'rosbag2' is reserved for rosbag2")
+        self._check_open()
         items = dict(data)
         for k, v in items.items():
             if not isinstance(k, str) or not isinstance(v, str):
                 raise BagError(f'{self.path}: metadata {name!r}: key {k!r} and value {v!r} '
                                f'must both be strings')
-        with self._lock:
-            self._busy = True
-            try:
-                self._check_open()
-                self._recover()
-                blob = _record_bytes(Metadata(name=name, metadata=items))
-                index = MetadataIndex(offset=self._fpos[0], length=len(blob), name=name)
-                new = self._meta + (index,)
-                self._pending = _Pending(self._fpos, self._chunk, meta=new)
-                self._append(blob)
-                self._meta = new         # commit point
-                self._pending = None
-            finally:
-                self._busy = False
-                if self._close_requested:
-                    self._close_locked()
+        blob = _record_bytes(Metadata(name=name, metadata=items))
+        index = MetadataIndex(offset=self._fpos[0], length=len(blob), name=name)
+        self._append(blob)
+        self._meta.append(index)
 
-    # -- messages ------------------------------------------------------------------------------
     def write(self, topic: str, stamp_ns: int, cdr: bytes) -> None:
         """Append one CDR message; log_time = publish_time = ``stamp_ns`` (uint64 ns).
 
         Not in the paper.  O(1) and allocation-light: the message record is encoded when its
         chunk is finished.  Raises BagError for an unknown topic or after close().
         """
-        with self._lock:
-            self._busy = True
-            try:
-                if self._closed:
-                    raise BagError(f'{self.path}: write() after close()')
-                try:
-                    ch = self._reg.chan_of[topic]
-                except KeyError:
-                    raise BagError(f'{self.path}: unknown topic {topic!r} '
-                                   f'(call add_topic first)') from None
-                stamp_ns = operator.index(stamp_ns)
-                if not 0 <= stamp_ns <= _U64_MAX:
-                    raise BagError(f'{self.path}: {topic}: stamp {stamp_ns} is not a uint64')
-                if type(cdr) is not bytes:
-                    cdr = bytes(cdr)  # own the payload: the caller may reuse its buffer
-                seq = self._seq[ch] + 1
-                if seq == 1 and cdr[:2] not in (b'\x00\x01', b'\x00\x00'):
-                    # checked once per channel: catches a message object or a body without
-                    # the 4-byte encapsulation header (00 01 00 00 = CDR little-endian)
-                    raise BagError(f'{self.path}: {topic}: payload does not start with a CDR '
-                                   f'encapsulation header (got {cdr[:4].hex()})')
-                self._seq[ch] = seq
-                chunk = self._chunk
-                chunk.recs.append((ch, seq, stamp_ns, cdr))
-                chunk.size += 31 + len(cdr)
-                if chunk.size >= self._chunk_size:
-                    self._finish_chunk()
-            finally:
-                self._busy = False
-                if self._close_requested:
-                    self._close_locked()
-
-    def flush(self) -> None:
-        """Write the chunk in progress now (bounds what a kill can lose).  Not in the paper."""
-        with self._lock:
-            self._busy = True
-            try:
-                if not self._closed:
-                    self._finish_chunk()
-            finally:
-                self._busy = False
-                if self._close_requested:
-                    self._close_locked()
+        if self._closed:
+            raise BagError(f'{self.path}: write() after close()')
+        try:
+            ch = self._chan_of[topic]
+        except KeyError:
+            raise BagError(f'{self.path}: unknown topic {topic!r} (call add_topic first)') \
+                from None
+        if type(cdr) is not bytes:
+            cdr = bytes(cdr)  # own the payload: the caller may reuse its buffer
+        seq = self._seq[ch] + 1
+        if seq == 1 and cdr[:2] not in (b'\x00\x01', b'\x00\x00'):
+            # checked once per channel: catches a message object or a body without the 4-byte
+            # encapsulation header (00 01 00 00 = CDR little-endian)
+            raise BagError(f'{self.path}: {topic}: payload does not start with a CDR '
+                           f'encapsulation header (got {cdr[:4].hex()})')
+        self._seq[ch] = seq
+        self._recs.append((ch, seq, stamp_ns, cdr))
+        self._size += 31 + len(cdr)
+        if self._size >= self._chunk_size:
+            self._finish_chunk()
 
     def _encode_chunk(self, recs: list, chunk_start: int) -> Tuple[bytes, _ChunkEntry]:
         """Chunk record + Message Index records for ``recs`` at file offset ``chunk_start``."""
@@ -809,8 +508,8 @@ class BagWriter:
         del parts
         start = min(r[2] for r in recs)
         end = max(r[2] for r in recs)
-        comp = raw if self._compress is None else self._compress(raw)
-        cname = self._compression.encode()
+        comp = self._compress(raw)
+        cname = b'zstd'
         body_len = 8 + 8 + 8 + 4 + 4 + len(cname) + 8 + len(comp)
         head = (_CHUNK_HEADER.pack(Opcode.CHUNK, body_len, start, end, len(raw), zlib.crc32(raw))
                 + struct.pack('<I', len(cname)) + cname + struct.pack('<Q', len(comp)))
@@ -820,83 +519,57 @@ class BagWriter:
         index_len = 0
         counts = {}
         for ch in sorted(idx):
-            a = idx[ch]
+            a = idx[ch]     # array('Q'): native order, little-endian on every target here
             offsets[ch] = chunk_start + chunk_len + index_len
             nbytes = 8 * len(a)
             blobs.append(_MSG_INDEX_HEADER.pack(Opcode.MESSAGE_INDEX, 6 + nbytes, ch, nbytes))
-            blobs.append(_u64_array_bytes(a))
+            blobs.append(a.tobytes())
             index_len += 15 + nbytes
             counts[ch] = len(a) // 2
         index = ChunkIndex(message_start_time=start, message_end_time=end,
                            chunk_start_offset=chunk_start, chunk_length=chunk_len,
                            message_index_offsets=offsets, message_index_length=index_len,
-                           compression=self._compression, compressed_size=len(comp),
+                           compression='zstd', compressed_size=len(comp),
                            uncompressed_size=len(raw))
         return b''.join(blobs), _ChunkEntry(index, counts, start, end)
 
     def _finish_chunk(self) -> None:
-        """Write the chunk in progress (if any) and its message indexes in one pwrite."""
-        self._recover()
-        chunk = self._chunk
-        if not chunk.recs:
+        """Write the chunk in progress (if any) and its message indexes in one pwrite. The
+        chunk leaves memory only once written (a KeyboardInterrupt in between loses nothing:
+        close() writes it again at the same place)."""
+        if not self._recs:
             return
-        blob, entry = self._encode_chunk(chunk.recs, self._fpos[0])
-        self._pending = _Pending(self._fpos, chunk, entry=entry)
-        self._chunk = _Chunk()
+        blob, entry = self._encode_chunk(self._recs, self._fpos[0])
         self._append(blob)
-        self._done.append(entry)       # commit point
-        self._pending = None
-
-    # -- close ---------------------------------------------------------------------------------
-    def _check_open(self) -> None:
-        if self._closed:
-            raise BagError(f'{self.path}: writer is closed')
+        self._done.append(entry)
+        self._recs, self._size = [], 0
 
     def close(self) -> None:
-        """Finalise the file (summary, chunk indexes, statistics, footer).  Idempotent.
-
-        Not in the paper.  Safe from a signal handler: if the handler interrupted a write() on
-        this thread, the close is deferred until that write() returns.
-        """
-        with self._lock:
-            if self._busy:             # re-entered from a signal handler: finish after the op
-                self._close_requested = True
-                return
-            self._close_locked()
-
-    def _close_locked(self) -> None:
+        """Finalise the file (summary, chunk indexes, statistics, footer).  Idempotent."""
         if self._closed or self._fd is None:
             self._closed = True
             return
-        self._busy = True
-        try:
-            self._finish_chunk()
-            self._append(self._summary_blob())
-            os.ftruncate(self._fd, self._fpos[0])
-            if self._fsync:
-                os.fsync(self._fd)
-            fd, self._fd = self._fd, None
-            self._closed = True
-            os.close(fd)
-        finally:
-            self._busy = False
-            self._close_requested = False
+        self._finish_chunk()
+        self._append(self._summary_blob())
+        os.ftruncate(self._fd, self._fpos[0])
+        fd, self._fd = self._fd, None
+        self._closed = True
+        os.close(fd)
 
     def _summary_blob(self) -> bytes:
         """DataEnd + summary section + summary offsets + Footer + magic."""
         pos, data_crc = self._fpos
         data_end = _record_bytes(DataEnd(data_section_crc=data_crc))
         summary_start = pos + len(data_end)
-        reg = self._reg
-        counts: Dict[int, int] = {ch: 0 for ch in reg.channels}
+        counts: Dict[int, int] = {ch: 0 for ch in self._channels}
         for e in self._done:
             for ch, n in e.counts.items():
                 counts[ch] += n
         n_msgs = sum(counts.values())
         stats = Statistics(
             message_count=n_msgs,
-            schema_count=len(reg.schemas),
-            channel_count=len(reg.channels),
+            schema_count=len(self._schemas),
+            channel_count=len(self._channels),
             attachment_count=0,
             metadata_count=len(self._meta),
             chunk_count=len(self._done),
@@ -905,9 +578,9 @@ class BagWriter:
             channel_message_counts=counts,
         )
         groups = [
-            (Opcode.SCHEMA, [_record_bytes(s) for s in sorted(reg.schemas.values(),
+            (Opcode.SCHEMA, [_record_bytes(s) for s in sorted(self._schemas.values(),
                                                               key=lambda s: s.id)]),
-            (Opcode.CHANNEL, [_record_bytes(reg.channels[ch]) for ch in sorted(reg.channels)]),
+            (Opcode.CHANNEL, [_record_bytes(self._channels[ch]) for ch in sorted(self._channels)]),
             (Opcode.STATISTICS, [_record_bytes(stats)]),
             (Opcode.CHUNK_INDEX, [_record_bytes(e.index) for e in self._done]),
             (Opcode.METADATA_INDEX, [_record_bytes(m) for m in self._meta]),
@@ -934,17 +607,9 @@ class BagWriter:
                                       summary_crc=crc))
         return data_end + summary_bytes + footer + MCAP_MAGIC
 
-    def __del__(self) -> None:
-        # a writer dropped without close() is still finalised (best effort; never raises)
-        if not getattr(self, '_closed', True):
-            try:
-                self.close()
-            except Exception:  # noqa: BLE001 - nothing sensible to do in a finaliser
-                pass
-
     def __repr__(self) -> str:
         state = 'closed' if self._closed else 'open'
-        return f'BagWriter({self.path!r}, {state}, {len(self._reg.channels)} topics)'
+        return f'BagWriter({self.path!r}, {state}, {len(self._channels)} topics)'
 
 
 # --------------------------------------------------------------------------------------------
@@ -960,9 +625,6 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == 'zstd':
         import zstandard
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == 'lz4':
-        import lz4.frame
-        return lz4.frame.decompress(data)
     raise ValueError(f'unsupported chunk compression {compression!r}')
 
 
@@ -1022,11 +684,10 @@ class BagReader:
     says where and why reading stopped.  A complete file without a summary is read the same way.
     """
 
-    def __init__(self, path, *, allow_truncated: bool = False, validate_crcs: bool = True):
+    def __init__(self, path, *, allow_truncated: bool = False):
         self.path = os.fspath(path)
         self.truncated = False
         self.stop_reason: Optional[str] = None
-        self._validate_crcs = validate_crcs
         try:
             self._f = open(self.path, 'rb')
         except FileNotFoundError:
@@ -1154,8 +815,7 @@ class BagReader:
             if isinstance(rec, Chunk):
                 try:
                     raw = _decompress(rec.compression, rec.data, rec.uncompressed_size)
-                    if (self._validate_crcs and rec.uncompressed_crc
-                            and zlib.crc32(raw) != rec.uncompressed_crc):
+                    if rec.uncompressed_crc and zlib.crc32(raw) != rec.uncompressed_crc:
                         raise ValueError('chunk CRC mismatch')
                     items = list(_parse_chunk_records(raw))
                 except Exception as e:
@@ -1221,15 +881,6 @@ class BagReader:
                 out[self._channels[ch].topic] += n
         return out
 
-    @property
-    def message_count(self) -> int:
-        return sum(self.counts().values())
-
-    def definition(self, topic: str) -> str:
-        """Schema text (message definition) stored for ``topic``."""
-        return self._schemas[self._channel_of(topic).schema_id].data.decode('utf-8',
-                                                                           'surrogateescape')
-
     def metadata(self) -> Dict[str, Dict[str, str]]:
         """{name: {key: value}} of the file's Metadata records (a later record of the same
         name replaces an earlier one)."""
@@ -1249,21 +900,6 @@ class BagReader:
                         from None
         return {m.name: dict(m.metadata) for m in recs}
 
-    def channel_metadata(self, topic: str) -> Dict[str, str]:
-        """Channel metadata of ``topic`` (offered_qos_profiles, topic_type_hash)."""
-        return dict(self._channel_of(topic).metadata)
-
-    def qos(self, topic: str) -> List[dict]:
-        """Recorded offered QoS profiles of ``topic`` (see parse_offered_qos_profiles)."""
-        return parse_offered_qos_profiles(self.channel_metadata(topic).get(
-            'offered_qos_profiles', ''))
-
-    def _channel_of(self, topic: str) -> Channel:
-        for c in self._channels.values():
-            if c.topic == topic:
-                return c
-        raise BagError(f'{self.path}: no topic {topic!r}')
-
     def _chunk_messages(self, ci: ChunkIndex, wanted: Optional[set]) -> List[tuple]:
         """(channel, log_time, payload) of one chunk, sorted by log time (stable)."""
         f = self._f
@@ -1282,7 +918,7 @@ class BagReader:
             raw = _decompress(cname, data, usize)
             if len(raw) != usize:
                 raise ValueError('chunk size mismatch')
-            if self._validate_crcs and crc and zlib.crc32(raw) != crc:
+            if crc and zlib.crc32(raw) != crc:
                 raise ValueError('chunk CRC mismatch')
             out = [(t, ch, d) for ch, t, d in _parse_chunk_records(raw)
                    if ch >= 0 and (wanted is None or ch in wanted)]

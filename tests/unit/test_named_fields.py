@@ -22,7 +22,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 SCENARIO = os.path.join(ROOT, 'ros_ws', 'scenarios', 'smoke.yaml')   # fault at 0.7 s
 # modules that bind contract field positions at import time
 DEPENDENTS = ('imftc_plant.stages', 'imftc_ev.stages', 'imftc_observers.stages',
-              'imftc_control.stages', 'imftc_bringup.sim', 'imftc_bringup.report')
+              'imftc_control.stages', 'imftc_bringup.sim', 'imftc_bringup.reporting.decode',
+              'imftc_bringup.report')
 
 
 def _reload_dependents():

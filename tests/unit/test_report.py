@@ -340,3 +340,59 @@ def test_fault_deviation_against_twin():
     assert rms == pytest.approx(math.sqrt(2.0), rel=1e-2)
     assert mx == pytest.approx(2.0, rel=1e-3)
     assert R.fault_deviation(run, None, 1.0) == (None, None)
+
+
+def _relabel(src, dst, frame):
+    """A copy of bag `src` whose estimates name observer `frame` (what a bag of a new observer
+    looks like to the report): the same values, re-encoded with that frame_id."""
+    from imftc_common.bag import BagReader
+    dec, enc = C.codec(C.ESTIMATE), C.codec(C.ESTIMATE).encoder(frame)
+    scn = load(str(SMOKE))
+    with BagReader(src) as r, BagWriter(str(dst), overwrite=True) as w:
+        sw = StepWriter(w, scn.run.Ts_ns)
+        for name, _ty, stamp, data in r.messages():
+            if name == C.ESTIMATE.name:
+                s, vals, _frame = dec.decode(data)
+                data = enc.encode(s, vals)
+            sw.add(name, stamp, data)
+        sw.flush_all()
+
+
+def test_compare_any_number_of_runs_and_observers(bags, tmp_path, monkeypatch):
+    # a third observer as arch1's registry will add it; the report takes the name from the bag
+    monkeypatch.setattr(C, 'OBSERVER_NAMES', C.OBSERVER_NAMES + ('mras',))
+    mras = tmp_path / 'smoke_mras.mcap'
+    _relabel(bags['lo'][0], mras, 'mras')
+    paths = [bags['lo'][0], bags['lo'][0], bags['ekf'][0], mras]     # two LO runs
+    runs, metrics, cmp_ = R.run_report([str(p) for p in paths], str(tmp_path / 'rep'),
+                                       labels=['lo_a', 'lo_b', 'ekf', 'mras'])
+    assert [r['meta']['observer'] for r in runs] == ['lo', 'lo', 'ekf', 'mras']
+    pairs = {}
+    for p in cmp_['pairs']:
+        obs = tuple(k for k in p if k not in ('setting', 'metric', 'better') and
+                    not k.endswith('_label'))
+        pairs.setdefault((obs, p[f'{obs[0]}_label'], p[f'{obs[1]}_label']), []).append(p)
+    # every run of one observer against every run of each other one, registry order
+    assert sorted(pairs) == sorted([
+        (('lo', 'ekf'), 'lo_a', 'ekf'), (('lo', 'ekf'), 'lo_b', 'ekf'),
+        (('lo', 'mras'), 'lo_a', 'mras'), (('lo', 'mras'), 'lo_b', 'mras'),
+        (('ekf', 'mras'), 'ekf', 'mras')])
+    by_label = {m['label']: m for m in metrics}
+    for (oa, ob), la, lb in pairs:
+        for p in pairs[((oa, ob), la, lb)]:
+            a, b = by_label[la][p['metric']], by_label[lb][p['metric']]
+            assert p[oa] == R._rank_value(by_label[la], p['metric'])
+            if p['better'] == ob:
+                assert b < a
+            elif p['better'] == oa:
+                assert a < b
+            else:
+                assert a == b or abs(a - b) <= R.TIE_REL * max(abs(a), abs(b))
+    # the relabelled LO run has LO's numbers: every metric a tie against LO
+    assert all(p['better'] is None for p in pairs[(('lo', 'mras'), 'lo_a', 'mras')])
+    text = ' '.join(cmp_['text'])
+    assert 'With FTC on (lo_a vs mras): neither observer is better overall, MRAS wins 0 and ' \
+           'LO wins 0' in text
+    assert 'With FTC on (ekf vs mras)' in text and 'With FTC on (lo_b vs ekf)' in text
+    md = (tmp_path / 'rep' / 'report.md').read_text()
+    assert '| mras | `smoke_mras.mcap` | mras | on |' in md

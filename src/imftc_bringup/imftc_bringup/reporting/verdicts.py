@@ -63,9 +63,82 @@ def _ratio_text(better, worse):
     return f'{worse / better:.2f}x'
 
 
+def observer_order(names):
+    """The observers of the runs, each once: those of the contract (C.OBSERVER_NAMES, its
+    order) first, then any other name as it first appears ('lo->ekf' after a swap, a new
+    observer read from a bag's frame_id)."""
+    seen = list(dict.fromkeys(names))
+    known = [o for o in C.OBSERVER_NAMES if o in seen]
+    return known + [o for o in seen if o not in known]
+
+
+def _pair_verdict(out, setting, oa, ra, ob, rb):
+    """Observer oa's run ra against observer ob's run rb (same FTC setting): one entry per
+    compared metric in out['pairs'] (keys named by the observers) and one sentence."""
+    wins = {oa: 0, ob: 0}
+    parts = []
+    n_cmp = 0
+    for key, name, unit in COMPARED:
+        a, b = _rank_value(ra, key), _rank_value(rb, key)
+        if a is None or b is None or (math.isinf(a) and math.isinf(b)):
+            continue
+        n_cmp += 1
+        if a == b or (math.isfinite(a) and math.isfinite(b)
+                      and abs(a - b) <= TIE_REL * max(abs(a), abs(b))):
+            better = None
+        else:
+            better = ob if b < a else oa
+            wins[better] += 1
+        out['pairs'].append({'setting': setting, 'metric': key, oa: a, ob: b, 'better': better,
+                             f'{oa}_label': ra['label'], f'{ob}_label': rb['label']})
+        if better is None:
+            parts.append(f'{name}: equal within {TIE_REL:.0%} ({_fmt(a, unit)} vs '
+                         f'{_fmt(b, unit)})')
+        else:
+            bv, wv = (b, a) if better == ob else (a, b)
+            parts.append(f'{name}: {better.upper()} ({_fmt(bv, unit)} vs {_fmt(wv, unit)}, '
+                         f'{_ratio_text(bv, wv)})')
+    if n_cmp:
+        n = wins[oa] + wins[ob]
+        lead = (ob.upper() if wins[ob] > wins[oa] else oa.upper() if wins[oa] > wins[ob]
+                else 'neither observer')
+        out['text'].append(
+            f'With {setting} ({ra["label"]} vs {rb["label"]}): {lead} is better overall, '
+            f'{ob.upper()} wins {wins[ob]} and {oa.upper()} wins {wins[oa]} of {n_cmp} '
+            f'compared metrics ({n_cmp - n} ties within {TIE_REL:.0%}). '
+            + '; '.join(parts) + '.')
+
+
+def _ftc_effect(out, obs, on, off):
+    """One sentence: observer obs with FTC (run on) against without (run off)."""
+    parts = []
+    for key in ('speed_track_rmse_post', 'speed_est_rmse_post', 'max_track_err_post'):
+        a, b = _rank_value(on, key), _rank_value(off, key)
+        if a is None or b is None:
+            continue
+        name = dict((k, n) for k, n, _ in COMPARED)[key]
+        if not math.isfinite(a) and not math.isfinite(b):
+            parts.append(f'{name}: both diverge')
+        elif not math.isfinite(a):
+            parts.append(f'{name} {_fmt(b)} without FTC, diverges with FTC')
+        elif not math.isfinite(b):
+            parts.append(f'{name} diverges without FTC, {_fmt(a)} with FTC')
+        elif a <= b:
+            parts.append(f'{name} {_fmt(b)} -> {_fmt(a)} ({_ratio_text(a, b)} lower '
+                         f'with FTC)')
+        else:
+            parts.append(f'{name} {_fmt(b)} -> {_fmt(a)} (FTC makes it worse, '
+                         f'{_ratio_text(b, a)})')
+    if parts:
+        out['text'].append(f'FTC effect on {obs.upper()} ({off["label"]} -> '
+                           f'{on["label"]}): ' + '; '.join(parts) + '.')
+
+
 def compare(metrics):
-    """Per compared metric: the best run and the others' ratio to it; and, for each FTC
-    setting that has both an LO and an EKF run, the observer-vs-observer verdicts.
+    """Per compared metric: the best run and the others' ratio to it; for each FTC setting,
+    the verdicts of every observer against every other (each run of one against each run of
+    the other: any number of runs and observers, names from the bags' estimate frame_ids);
+    for each observer with runs with and without FTC, the FTC effect.
 
     Returns {'per_metric': [...], 'pairs': [...], 'text': [sentences]}.  Computed from the
     numbers only (lower is better for every compared metric, see :data:`COMPARED`).
@@ -84,72 +157,24 @@ def compare(metrics):
                   for lab, v in vals if lab != best_label]
         out['per_metric'].append(dict(metric=key, best_label=best_label, best_value=best,
                                       others=others))
-    # observer pairs: same FTC setting, one LO run and one EKF run
+    # observer pairs: same FTC setting, every run of observer A against every run of B
     groups = {}
     for m in metrics:
         groups.setdefault(m['ftc'], {}).setdefault(m['observer'], []).append(m)
+    observers = observer_order(m['observer'] for m in metrics)
     for ftc, by_obs in groups.items():
-        if len(by_obs.get('lo', [])) != 1 or len(by_obs.get('ekf', [])) != 1:
-            continue
-        lo, ekf = by_obs['lo'][0], by_obs['ekf'][0]
         setting = {True: 'FTC on', False: 'FTC off', None: 'FTC unknown'}[ftc]
-        wins = {'lo': 0, 'ekf': 0}
-        parts = []
-        for key, name, unit in COMPARED:
-            a, b = _rank_value(lo, key), _rank_value(ekf, key)
-            if a is None or b is None or (math.isinf(a) and math.isinf(b)):
-                continue
-            if a == b or (math.isfinite(a) and math.isfinite(b)
-                          and abs(a - b) <= TIE_REL * max(abs(a), abs(b))):
-                better = None
-            else:
-                better = 'ekf' if b < a else 'lo'
-                wins[better] += 1
-            out['pairs'].append(dict(setting=setting, metric=key, lo=a, ekf=b, better=better,
-                                     lo_label=lo['label'], ekf_label=ekf['label']))
-            if better is None:
-                parts.append(f'{name}: equal within {TIE_REL:.0%} ({_fmt(a, unit)} vs '
-                             f'{_fmt(b, unit)})')
-            else:
-                bv, wv = (b, a) if better == 'ekf' else (a, b)
-                parts.append(f'{name}: {better.upper()} ({_fmt(bv, unit)} vs {_fmt(wv, unit)}, '
-                             f'{_ratio_text(bv, wv)})')
-        n = wins['lo'] + wins['ekf']
-        n_cmp = sum(1 for q in out['pairs'] if q['setting'] == setting)
-        if n_cmp:
-            lead = ('EKF' if wins['ekf'] > wins['lo'] else 'LO' if wins['lo'] > wins['ekf']
-                    else 'neither observer')
-            out['text'].append(
-                f'With {setting} ({lo["label"]} vs {ekf["label"]}): {lead} is better overall, '
-                f'EKF wins {wins["ekf"]} and LO wins {wins["lo"]} of {n_cmp} compared metrics '
-                f'({n_cmp - n} ties within {TIE_REL:.0%}). '
-                + '; '.join(parts) + '.')
+        present = [o for o in observers if o in by_obs]
+        for i, oa in enumerate(present):
+            for ob in present[i + 1:]:
+                for ra in by_obs[oa]:
+                    for rb in by_obs[ob]:
+                        _pair_verdict(out, setting, oa, ra, ob, rb)
     # FTC benefit: same observer, FTC on vs off
-    for obs in C.OBSERVER_NAMES:
-        on = groups.get(True, {}).get(obs, [])
-        off = groups.get(False, {}).get(obs, [])
-        if len(on) == 1 and len(off) == 1:
-            parts = []
-            for key in ('speed_track_rmse_post', 'speed_est_rmse_post', 'max_track_err_post'):
-                a, b = _rank_value(on[0], key), _rank_value(off[0], key)
-                if a is None or b is None:
-                    continue
-                name = dict((k, n) for k, n, _ in COMPARED)[key]
-                if not math.isfinite(a) and not math.isfinite(b):
-                    parts.append(f'{name}: both diverge')
-                elif not math.isfinite(a):
-                    parts.append(f'{name} {_fmt(b)} without FTC, diverges with FTC')
-                elif not math.isfinite(b):
-                    parts.append(f'{name} diverges without FTC, {_fmt(a)} with FTC')
-                elif a <= b:
-                    parts.append(f'{name} {_fmt(b)} -> {_fmt(a)} ({_ratio_text(a, b)} lower '
-                                 f'with FTC)')
-                else:
-                    parts.append(f'{name} {_fmt(b)} -> {_fmt(a)} (FTC makes it worse, '
-                                 f'{_ratio_text(b, a)})')
-            if parts:
-                out['text'].append(f'FTC effect on {obs.upper()} ({off[0]["label"]} -> '
-                                   f'{on[0]["label"]}): ' + '; '.join(parts) + '.')
+    for obs in observers:
+        for on_run in groups.get(True, {}).get(obs, []):
+            for off_run in groups.get(False, {}).get(obs, []):
+                _ftc_effect(out, obs, on_run, off_run)
     for m in metrics:
         if m.get('diverged_at') is not None:
             out['text'].append(f'Run {m["label"]} diverges at t = {m["diverged_at"]:.4f} s '

@@ -6,7 +6,7 @@ from imftc_control.controller import make_controller
 
 # contract order -> the positional order DriveController reads (controller.py, iolc.py)
 _X_HAT = C.ESTIMATE.take('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
-_I_PRED = C.ESTIMATE.take('i_pred_alpha', 'i_pred_beta')
+_IP_A, _IP_B = C.ESTIMATE.idx.i_pred_alpha, C.ESTIMATE.idx.i_pred_beta
 _Y = C.CURRENT_MEASURED.take('i_alpha', 'i_beta', 'i_zero')
 _REF = C.REFERENCE.take('omega_ref', 'd_omega_ref', 'dd_omega_ref', 'phi_ref', 'd_phi_ref',
                         'dd_phi_ref')
@@ -25,5 +25,5 @@ class ControllerStage:
 
     def step(self, est, meas, ref):
         """est, meas, ref: /observer/estimate, /motor/current_measured, /reference values."""
-        u_a, u_b = self.ctrl.step(_X_HAT(est), _I_PRED(est), _Y(meas), _REF(ref))
+        u_a, u_b = self.ctrl.step(_X_HAT(est), (est[_IP_A], est[_IP_B]), _Y(meas), _REF(ref))
         return _VOLT((u_a, u_b, 0.0)), _FTC(self.ctrl.ftc_values())

@@ -116,6 +116,8 @@ def test_record_index_and_converters():
     assert C.ESTIMATE.take('omega')(tuple(range(7))) == (4,)
     with pytest.raises(ValueError, match='/control/voltage'):
         C.VOLTAGE.put('u_alpha', 'u_beta')
+    with pytest.raises(ValueError, match=r"^/observer/estimate: no field\(s\) \['speed'\]"):
+        C.ESTIMATE.take('omega', 'speed')
 
 
 def test_payload_dtype_reads_encoded_values():

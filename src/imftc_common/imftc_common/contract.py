@@ -80,6 +80,9 @@ class Topic:
         """values (this topic's order) -> a tuple whose first positions are `names`: what a core
         object reading by position expects. The identity while `names` is a prefix of
         `fields`."""
+        unknown = [n for n in names if n not in self.fields]
+        if unknown:
+            raise ValueError(f'{self.name}: no field(s) {unknown} (fields {self.fields})')
         if tuple(names) == self.fields[:len(names)]:
             return _as_is
         pos = [self.fields.index(n) for n in names]

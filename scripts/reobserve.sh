@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Re-run an observer offline on a bag's recorded measured currents, voltages and FTC corrections;
 # NEW.mcap = the original bag with /observer/estimate replaced by the new observer's estimates.
-#   scripts/reobserve.sh BAG --observer lo|ekf --out NEW.mcap
+#   scripts/reobserve.sh BAG --observer NAME --out NEW.mcap   (NAME: a registered observer)
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-usage() { echo "usage: reobserve.sh BAG --observer lo|ekf --out NEW.mcap" >&2; exit 2; }
+usage() { echo "usage: reobserve.sh BAG --observer NAME --out NEW.mcap" >&2; exit 2; }
 bag=""; observer=""; out=""
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -16,9 +16,9 @@ while [ $# -gt 0 ]; do
   esac
 done
 [ -n "$bag" ] && [ -n "$observer" ] && [ -n "$out" ] || usage
-case "$observer" in lo|ekf) ;; *) echo "reobserve: unknown observer '$observer' (expected 'lo' or 'ekf')" >&2; exit 2 ;; esac
-[ -f "$bag" ] || { echo "reobserve: bag not found: $bag" >&2; exit 2; }
 source "$ROOT/scripts/env.sh" || exit 1
+python -m imftc_bringup.observer_arg reobserve "$observer" || exit 2
+[ -f "$bag" ] || { echo "reobserve: bag not found: $bag" >&2; exit 2; }
 source "$ROOT/scripts/lib.sh"
 scenario=$(python -m imftc_bringup.bagtools scenario "$bag") || exit 2
 work="${out%.mcap}.logs"; rm -rf "$work"; mkdir -p "$work"; trap "imftc_stop_all 5" EXIT

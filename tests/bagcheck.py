@@ -24,7 +24,7 @@ def read_with_all_readers(path):
 def sim_steps(scenario, observer='ekf'):
     """The simulator's payloads of `scenario`, one tuple per step (contract topic order)."""
     from imftc_bringup.sim import simulate
-    from imftc_common.scenario import load
+    from imftc_bringup.scenario import load
     steps = []
     simulate(load(str(scenario)), observer, True, sink=lambda k, p: steps.append(p))
     return steps

@@ -13,7 +13,14 @@
   <exec_depend>imftc_control</exec_depend>
   <exec_depend>imftc_ev</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -3,14 +3,12 @@
 <package format="3">
   <name>imftc_observers</name>
   <version>0.1.0</version>
-  <description>Adaptive Luenberger observer and extended Kalman filter (core + lifecycle nodes).</description>
+  <description>Speed and flux observers: LO, EKF, MRAS (core, registry, lifecycle node).</description>
   <maintainer email="eng@imftc.dev">imftc engineers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>imftc_common</exec_depend>
-  <exec_depend>imftc_plant</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
 

@@ -14,11 +14,16 @@ setup(
     zip_safe=True,
     maintainer='imftc engineers',
     maintainer_email='eng@imftc.dev',
-    description='Adaptive Luenberger observer and extended Kalman filter (core + lifecycle nodes).',
+    description='Speed and flux observers: LO, EKF, MRAS (core, registry, lifecycle node).',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'observer_node = imftc_observers.observer_node:main',
+        ],
+        # the observer registry (imftc_observers.registry): name = module:OBSERVER
+        'imftc.observers': [
+            'lo = imftc_observers.luenberger:OBSERVER',
+            'ekf = imftc_observers.ekf:OBSERVER',
         ],
     },
 )

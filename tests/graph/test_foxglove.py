@@ -18,7 +18,7 @@ from conftest import SMOKE, node_exe, script, wait_until
 
 from imftc_bringup.foxglove_client import Client
 from imftc_common import contract as C
-from imftc_common.scenario import load
+from imftc_bringup.scenario import load
 
 
 SCN = load(SMOKE)

@@ -64,7 +64,7 @@ CATEGORIES = ENVELOPE + ('swapped_names', 'non_finite')
 def fuzz_run(tmp_path_factory):
     """The 10-step scenario and the simulator's payloads of it: {topic: [payload of step k]}."""
     from imftc_bringup.sim import simulate
-    from imftc_common.scenario import load
+    from imftc_bringup.scenario import load
     d = tmp_path_factory.mktemp('fuzz')
     scenario = d / 'fuzz10.yaml'
     text = SMOKE.read_text()

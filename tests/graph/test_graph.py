@@ -83,7 +83,7 @@ def assert_finalised_prefix(bag):
 @pytest.mark.parametrize('placement, victim, named', [
     ('none', 'observer_lo', r"node 'observer_lo' was killed by SIGKILL"),
     (GROUPS, 'observer_lo',
-     r'process holding nodes controller, observer_lo, observer_ekf was killed by SIGKILL'),
+     r'process holding nodes controller, observer_ekf, observer_lo was killed by SIGKILL'),
 ])
 def test_killed_process_stops_the_run_and_leaves_a_readable_bag(procs, tmp_path, placement,
                                                                  victim, named):
@@ -245,7 +245,7 @@ def peer(ros_env):
 
 @pytest.mark.parametrize('composed', [False, True])
 def test_nan_and_wrong_size_inputs_are_refused_and_never_reach_the_plant(procs, peer, composed):
-    from imftc_common.scenario import load
+    from imftc_bringup.scenario import load
     from imftc_plant.stages import PlantStage
     p = plant_alone(procs, composed=composed)
     peer.spin_until(lambda: len(peer.states) >= 1 or not p.alive(), 60, 'state(0)')
@@ -320,8 +320,9 @@ def test_node_with_bad_parameter_exits_with_one_line_naming_it(procs, tmp_path):
                         '--ros-args', '-p', f'scenario:={SMOKE}', '-p', 'observer_lo:observer:=ukf'],
                        env=procs.env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2, r.stderr
+    from imftc_observers.registry import expected
     assert r.stderr.strip() == ("observer_lo: parameter observer: unknown observer 'ukf' "
-                                "(expected 'lo' or 'ekf')"), r.stderr
+                                f"(expected {expected()})"), r.stderr
     r = subprocess.run([node_exe('imftc_bringup', 'container'), '--nodes', 'plant,lidar',
                         '--ros-args'], env=procs.env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and 'lidar' in r.stderr

@@ -23,7 +23,7 @@ from bagcheck import read_with_all_readers, sim_steps  # noqa: E402
 from imftc_bringup import bag_recover  # noqa: E402
 from imftc_common import contract as C  # noqa: E402
 from imftc_common.bag import BagError, BagReader, BagWriter  # noqa: E402
-from imftc_common.scenario import load  # noqa: E402
+from imftc_bringup.scenario import load  # noqa: E402
 from imftc_common.steps import StepWriter  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]

@@ -375,7 +375,7 @@ def test_bags_from_shuffled_arrivals_are_byte_identical(tmp_path):
 
     from imftc_bringup.sim import simulate
     from imftc_common.bag import BagWriter
-    from imftc_common.scenario import load
+    from imftc_bringup.scenario import load
     scn = load(pathlib.Path(__file__).resolve().parents[2] / 'ros_ws' / 'scenarios'
                / 'smoke.yaml')
     steps = []

@@ -14,7 +14,8 @@ from imftc_plant.faults import (
     DynamicsFault, DynamicsFaultSource, HarmonicComponent, SensorFault, SensorFaultInjector,
     dynamics_fault, exosystem_state, harmonic_exosystem, parse_dynamics_faults,
     parse_sensor_faults)
-from imftc_plant.motor import MotorParams, clarke, derivatives, inverse_clarke
+from imftc_common.motor_params import MotorParams
+from imftc_plant.motor import clarke, derivatives, inverse_clarke
 
 TOL = 1e-12
 SQ3 = math.sqrt(3.0)

@@ -13,7 +13,8 @@ import pytest
 
 from imftc_control.ftc import (FaultTolerance, FTCParams, PhasorFaultEstimator, exosystem,
                                steady_state_gain)
-from imftc_plant.motor import InductionMotor, MotorParams
+from imftc_common.motor_params import MotorParams
+from imftc_plant.motor import InductionMotor
 
 MOTOR = MotorParams()
 COEF = MOTOR.coefficients()

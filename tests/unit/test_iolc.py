@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from imftc_control.iolc import IOLC, IOLCParams, lie_derivatives
-from imftc_plant.motor import InductionMotor, MotorParams, derivatives
+from imftc_common.motor_params import MotorParams
+from imftc_plant.motor import InductionMotor, derivatives
 
 MOTOR = MotorParams()
 C = MOTOR.coefficients()

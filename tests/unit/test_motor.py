@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from imftc_common import contract as C
-from imftc_common.scenario import load
-from imftc_plant.motor import (InductionMotor, MotorParams, clarke, derivatives,
-                               inverse_clarke, torque_e)
+from imftc_bringup.scenario import load
+from imftc_common.motor_params import MotorParams
+from imftc_plant.motor import InductionMotor, clarke, derivatives, inverse_clarke, torque_e
 
 SCENARIOS = pathlib.Path(__file__).resolve().parents[2] / 'ros_ws' / 'scenarios'
 

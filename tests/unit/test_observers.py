@@ -13,10 +13,12 @@ import time
 import numpy as np
 import pytest
 
-from imftc_plant.motor import InductionMotor, MotorParams
+from imftc_common.motor_params import MotorParams
+from imftc_plant.motor import InductionMotor
 from imftc_observers.base import Observer, make_observer
 from imftc_observers.ekf import ExtendedKalmanFilter, ekf_model
 from imftc_observers.luenberger import LOParams, LuenbergerObserver, lo_gains
+from imftc_observers.registry import observer_types
 
 MOTOR = MotorParams()
 COEF = MOTOR.coefficients()
@@ -118,11 +120,11 @@ def wrong_start(X, Y, k0, dw):
 # --------------------------------------------------------------------------------------------
 def test_make_observer_and_interface():
     lo = make_observer('lo', MOTOR, TS, None)
-    ekf = make_observer('ekf', MOTOR, TS, {'lo': {'k': 1.5}, 'ekf': {'r': [1e-4, 1e-4]}})
+    ekf = make_observer('ekf', MOTOR, TS, {'r': [1e-4, 1e-4]})
     assert isinstance(lo, LuenbergerObserver) and isinstance(ekf, ExtendedKalmanFilter)
     assert (lo.name, ekf.name) == ('lo', 'ekf')
     assert ekf.params.r == (1e-4, 1e-4)
-    assert make_observer('lo', MOTOR, TS, {'lo': {'k': 1.5}}).params.k == 1.5
+    assert make_observer('lo', MOTOR, TS, {'k': 1.5}).params.k == 1.5
     assert make_observer('lo', MOTOR, TS, {'Kp': 5.0}).params.Kp == 5.0     # flat mapping
     assert make_observer('lo', MOTOR, TS, LOParams(Ki=1.0)).params.Ki == 1.0
     for obs in (lo, ekf):
@@ -134,7 +136,10 @@ def test_make_observer_and_interface():
     for bad in ('xyz', 'LO', ''):
         with pytest.raises(ValueError) as exc:
             make_observer(bad, MOTOR, TS, None)
-        assert str(exc.value) == f"observer: unknown observer '{bad}' (expected 'lo' or 'ekf')"
+        # one line naming the bad name and every registered one (imftc_observers.registry)
+        msg = str(exc.value)
+        assert msg.startswith(f"observer: unknown observer '{bad}' (expected ") and '\n' not in msg
+        assert all(f"'{n}'" in msg for n in observer_types()) and {'lo', 'ekf'} <= set(observer_types())
 
 
 @pytest.mark.parametrize('name, cfg, key', [
@@ -445,7 +450,7 @@ def test_disturbance_input():
                        x0=x0, theta0=theta0)
     ev = slice(int(0.3 / TS), None)       # after the DC transient
     for name in ('lo', 'ekf'):
-        cfg = {'ekf': {'r': (sigma ** 2, sigma ** 2)}}
+        cfg = {'r': (sigma ** 2, sigma ** 2)} if name == 'ekf' else None
         res = {}
         for with_d in (True, False):
             obs = make_observer(name, MOTOR, TS, cfg)
@@ -498,7 +503,8 @@ def _lo_speed_noise(Ts, sigma, tau_p, seed=3):
     """Std of the LO speed estimate at steady state, 200 V / 35 Hz supply, noisy currents."""
     import numpy as np
     from imftc_observers.luenberger import LOParams, LuenbergerObserver
-    from imftc_plant.motor import InductionMotor, MotorParams
+    from imftc_common.motor_params import MotorParams
+    from imftc_plant.motor import InductionMotor
     m = MotorParams()
     plant = InductionMotor(m, n_sub=2)
     w = 2 * math.pi * 35.0

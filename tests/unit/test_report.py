@@ -26,7 +26,7 @@ from imftc_bringup import report as R  # noqa: E402
 from imftc_bringup.sim import simulate  # noqa: E402
 from imftc_common import contract as C  # noqa: E402
 from imftc_common.bag import BagWriter  # noqa: E402
-from imftc_common.scenario import load  # noqa: E402
+from imftc_bringup.scenario import load  # noqa: E402
 from imftc_common.steps import StepWriter  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]

@@ -9,7 +9,7 @@ import pathlib
 import pytest
 import yaml
 
-from imftc_common.scenario import ScenarioError, load, parse
+from imftc_bringup.scenario import ScenarioError, load, parse
 
 SCENARIOS = pathlib.Path(__file__).resolve().parents[2] / 'ros_ws' / 'scenarios'
 ALL = sorted(SCENARIOS.glob('*.yaml'))

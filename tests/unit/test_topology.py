@@ -6,8 +6,9 @@ import pytest
 from imftc_common import contract as C
 from imftc_common import topology as T
 
-NODES = ['recorder', 'plant', 'fault_injector', 'ev', 'controller', 'observer_lo',
-         'observer_ekf']
+# one observer node per registered observer (imftc_observers.registry), in its order
+OBSERVERS = [f'observer_{o}' for o in C.OBSERVER_NAMES]
+NODES = ['recorder', 'plant', 'fault_injector', 'ev', 'controller', *OBSERVERS]
 
 
 def test_subscribers_derived_from_the_inputs():
@@ -17,18 +18,20 @@ def test_subscribers_derived_from_the_inputs():
     expect = {
         C.CLOCK: {'recorder'},
         C.MOTOR_STATE: {'fault_injector', 'ev', 'recorder'},
-        C.CURRENT_MEASURED: {'observer_lo', 'observer_ekf', 'controller', 'recorder'},
+        C.CURRENT_MEASURED: {*OBSERVERS, 'controller', 'recorder'},
         C.FAULT_TRUTH: {'recorder'},
         C.ESTIMATE: {'controller', 'recorder'},
-        C.VOLTAGE: {'plant', 'observer_lo', 'observer_ekf', 'recorder'},
-        C.FTC: {'observer_lo', 'observer_ekf', 'recorder'},
+        C.VOLTAGE: {'plant', *OBSERVERS, 'recorder'},
+        C.FTC: {*OBSERVERS, 'recorder'},
         C.REFERENCE: {'controller', 'recorder'},
         C.LOAD_TORQUE: {'plant', 'recorder'},
         C.EV_STATE: {'recorder'},
     }
     assert {t: set(T.subscribers(t.name)) for t in C.ALL_TOPICS} == expect
     assert T.expected_subscribers(T.PLANT) == {C.CLOCK.name: 1, C.MOTOR_STATE.name: 3}
-    assert T.expected_subscribers(T.CONTROLLER) == {C.VOLTAGE.name: 4, C.FTC.name: 3}
+    n = len(OBSERVERS)
+    assert n >= 2 and {'observer_lo', 'observer_ekf'} <= set(OBSERVERS)
+    assert T.expected_subscribers(T.CONTROLLER) == {C.VOLTAGE.name: 2 + n, C.FTC.name: 1 + n}
 
 
 def test_every_topic_has_one_producer_and_the_source_waits_for_all_others():
@@ -48,11 +51,15 @@ def test_placements():
     assert T.placement('all') == [NODES]
     assert T.placement('none') == [[n] for n in NODES]
     groups = T.placement('plant+fault_injector+ev,observer_lo+observer_ekf+controller,recorder')
+    rest = [[o] for o in OBSERVERS if o not in ('observer_lo', 'observer_ekf')]
+    # groups keep the graph's start order (the observers in registry order)
     assert groups == [['recorder'], ['plant', 'fault_injector', 'ev'],
-                      ['controller', 'observer_lo', 'observer_ekf']]
+                      ['controller'] + [o for o in OBSERVERS if o in ('observer_lo',
+                                                                      'observer_ekf')],
+                      *rest]
     # nodes a spec does not name run alone
     assert T.placement('plant+ev') == [['recorder'], ['plant', 'ev'], ['fault_injector'],
-                                       ['controller'], ['observer_lo'], ['observer_ekf']]
+                                       ['controller'], *[[o] for o in OBSERVERS]]
 
 
 @pytest.mark.parametrize('spec, message', [

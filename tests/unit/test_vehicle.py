@@ -7,8 +7,8 @@ import pytest
 from imftc_common.scenario import build
 
 from imftc_ev.driver import DEFAULT_POINTS, Driver, ReferenceParams
-from imftc_ev.vehicle import (Vehicle, VehicleParams, coupling_gain, magic_formula,
-                              magic_formula_slope, shaft_inertia, slip_ratio)
+from imftc_common.vehicle_params import VehicleParams, shaft_inertia
+from imftc_ev.vehicle import Vehicle, coupling_gain, magic_formula, magic_formula_slope, slip_ratio
 
 J_MOTOR = 0.0035  # motor inertia (imftc_plant MotorParams default, paper Table 2)
 

@@ -42,7 +42,7 @@ def _scenario(reader: BagReader, path: str):
     import tempfile
 
     import yaml
-    from imftc_common.scenario import ScenarioError, parse
+    from imftc_bringup.scenario import ScenarioError, parse
     meta = reader.metadata().get(SCENARIO_METADATA)
     if not meta or 'yaml' not in meta:
         raise BagError(f'{path}: no {SCENARIO_METADATA} metadata before the cut (not an imftc '

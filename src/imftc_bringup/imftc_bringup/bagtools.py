@@ -7,7 +7,7 @@ import tempfile
 
 from imftc_common import contract as C
 from imftc_common.bag import BagError, BagReader, BagWriter
-from imftc_common.scenario import parse
+from imftc_bringup.scenario import parse
 from imftc_common.steps import SCENARIO_METADATA, StepWriter
 
 

@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     ap.add_argument('--repeat', type=int, default=3, help='best of R runs')
     ap.add_argument('--profile', action='store_true', help='cProfile one EKF loop (stderr)')
     a = ap.parse_args(argv)
-    from imftc_common.scenario import ScenarioError, load
+    from imftc_bringup.scenario import ScenarioError, load
     path = a.scenario
     if path is None:
         root = os.environ.get('IMFTC_ROOT') or os.path.abspath(

@@ -114,7 +114,7 @@ class Spec:
 
     def __init__(self, path):
         import yaml
-        from imftc_common.scenario import ScenarioError, parse
+        from imftc_bringup.scenario import ScenarioError, parse
         from imftc_common import contract as C
         p = pathlib.Path(path)
         self.path = p
@@ -313,7 +313,7 @@ def without_faults(data: dict) -> dict:
 def run_task(task, out_dir: str, keep_bags: bool = False, twin_omega=None):
     """Run one task; returns its row (status ok | diverged | rejected | error)."""
     from imftc_common import contract as C
-    from imftc_common.scenario import ScenarioError, parse
+    from imftc_bringup.scenario import ScenarioError, parse
     from imftc_bringup import report as R
     from imftc_bringup.sim import simulate
     t0 = time.perf_counter()

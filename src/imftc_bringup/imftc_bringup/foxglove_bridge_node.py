@@ -58,7 +58,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear start-up sequence)
     from imftc_common import contract as C
     from imftc_common.bag import BagError
     from imftc_common.node_main import ConfigError, ReadyBarrier, close_node, param
-    from imftc_common.scenario import ScenarioError, load
+    from imftc_bringup.scenario import ScenarioError, load
     from imftc_bringup import foxglove_bridge as F
     argv = sys.argv if argv is None else argv
     # Before any thread exists (DDS, WebSocket server): they inherit it. On a machine the drive

@@ -19,7 +19,7 @@ import time
 
 from imftc_bringup.run_graph import LogWatch
 from imftc_common.progress import Progress
-from imftc_common.scenario import ScenarioError, load
+from imftc_bringup.scenario import ScenarioError, load
 
 
 def alive(pid: int) -> bool:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import sys
 import time
 
+from imftc_bringup.scenario import load_scenario  # noqa: F401  (node_main's loader)
 from imftc_common import contract as C
 from imftc_common import topology as T
 from imftc_common.lockstep import NodeFailure

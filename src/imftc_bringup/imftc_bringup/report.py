@@ -1162,7 +1162,7 @@ def make_figures(out_dir, runs, fault_times, threshold=None, metrics=None, dpi=1
 # Command line
 # ---------------------------------------------------------------------------------------------
 def _threshold_from_scenario(path):
-    from imftc_common.scenario import ScenarioError, load
+    from imftc_bringup.scenario import ScenarioError, load
     try:
         return float(load(path).ftc.threshold)
     except (ScenarioError, OSError, AttributeError) as e:

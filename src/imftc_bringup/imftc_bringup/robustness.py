@@ -137,7 +137,7 @@ def simulate_run(raw, observer, ftc, label):
     from imftc_bringup.report import run_from_values
     from imftc_bringup.sim import simulate
     from imftc_common import contract as C
-    from imftc_common.scenario import parse
+    from imftc_bringup.scenario import parse
     scn = parse(copy.deepcopy(raw), f'{raw["scenario"]["name"]}.yaml')
     names = [t.name for t in C.ALL_TOPICS if t is not C.CLOCK]
     values = {n: [] for n in names}

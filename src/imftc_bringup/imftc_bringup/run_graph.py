@@ -19,8 +19,9 @@ updating line on a terminal, a line per 10 % elsewhere, both with steps/s and ET
 
 Fail-over (unless ``--no-failover``): a process that dies holding only the active observer
 does not stop the run: the standby observer's process gets SIGUSR1 and that observer takes over
-(imftc_observers.observer_node); an observer that raises hands over by itself. Once both are
-gone, the run stops as without fail-over.
+(imftc_observers.observer_node); an observer that raises hands over by itself. The standby is
+the first other registered observer (lo <-> ekf; mras -> ekf); any further observer runs with
+fail-over off. Once both are gone, the run stops as without fail-over.
 
 Every process it started is stopped by it (normal end, failure, Ctrl-C, SIGTERM: SIGINT, 5 s
 grace, SIGKILL of the process group). A process that dies is noticed within 0.1 s: the run stops
@@ -42,7 +43,6 @@ import sys
 import time
 
 from imftc_common import topology as T
-from imftc_common.contract import OBSERVER_NAMES as C_OBSERVERS
 
 DEFAULT_PLACEMENT = 'all'
 FOXGLOVE_PORT = 8765
@@ -126,13 +126,15 @@ def parse(argv):
     ap.add_argument('--set', action='append', default=[], metavar='NODE:PARAM:=VALUE',
                     help='an extra parameter of one node (e.g. a test\'s fault injection)')
     a = ap.parse_args(argv)
-    from imftc_common import contract as C
-    if a.observer not in C.OBSERVER_NAMES:
-        raise Usage(f"unknown observer '{a.observer}' (expected "
-                    f"{' or '.join(repr(o) for o in C.OBSERVER_NAMES)})")
+    from imftc_observers.registry import expected, observer_types
+    if a.observer not in observer_types():
+        raise Usage(f"unknown observer '{a.observer}' (expected {expected()})")
+    # the one observer that takes over from the active one on a failure (the first other one
+    # in registry order): only these two fail over, so a failure never activates two standbys
+    a.standby = None if a.no_failover else next(o for o in observer_types() if o != a.observer)
     if not pathlib.Path(a.scenario).is_file():
         raise Usage(f'scenario file not found: {a.scenario}')
-    from imftc_common.scenario import ScenarioError, load
+    from imftc_bringup.scenario import ScenarioError, load
     try:
         scn = load(a.scenario)
     except ScenarioError as e:
@@ -212,7 +214,7 @@ def node_params(a, scenario: str, out: str) -> dict:
         if inst.role is T.OBSERVER:
             o = inst.params['observer']
             p[inst.name] = {'observer': o, 'active': 'true' if o == a.observer else 'false',
-                            'failover': 'false' if a.no_failover else 'true',
+                            'failover': 'true' if o in (a.observer, a.standby) else 'false',
                             'follow_estimates': 'true' if follow else 'false'}
     for inst in T.GRAPH:
         if inst.role is not T.RECORDER:
@@ -344,8 +346,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear supervision loop)
                          next(g.log for g in groups if 'recorder' in g.nodes), a.Ts, progress,
                          announce=a.foxglove is not None)
     # fail-over: which observer is active and which could take over (None: no one left)
-    others = [o for o in C_OBSERVERS if o != a.observer]
-    state = {'active': a.observer, 'standby': None if a.no_failover else others[0]}
+    state = {'active': a.observer, 'standby': a.standby}
     failed_over = []
 
     def failover_target(g):

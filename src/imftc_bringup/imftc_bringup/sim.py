@@ -19,8 +19,8 @@ import argparse
 import sys
 import time
 
+from imftc_bringup.scenario import ScenarioError, load
 from imftc_common import contract as C
-from imftc_common.scenario import ScenarioError, load
 
 
 def build_stages(scn, observer: str, ftc_enabled: bool):
@@ -90,13 +90,14 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='sim.sh', description=__doc__.splitlines()[0])
     ap.add_argument('--scenario', required=True, help='scenario YAML (ros_ws/scenarios/...)')
-    ap.add_argument('--observer', required=True, help="'lo' or 'ekf'")
+    ap.add_argument('--observer', required=True, help='a registered observer: lo, ekf, mras')
     ap.add_argument('--no-ftc', action='store_true', help='disable fault-tolerant compensation')
     ap.add_argument('--out', required=True, help='output MCAP file')
     ap.add_argument('--quiet', action='store_true')
     a = ap.parse_args(argv)
-    if a.observer not in C.OBSERVER_NAMES:
-        print(f"sim: unknown observer '{a.observer}' (expected 'lo' or 'ekf')", file=sys.stderr)
+    from imftc_observers.registry import expected, observer_types
+    if a.observer not in observer_types():
+        print(f"sim: unknown observer '{a.observer}' (expected {expected()})", file=sys.stderr)
         return 2
     try:
         scn = load(a.scenario)

@@ -1,8 +1,8 @@
 """Swap the observer that feeds the controller while the graph runs (ROS 2 lifecycle).
 
-    swap_observer.sh lo|ekf [--timeout S]
+    swap_observer.sh NAME [--timeout S]     (NAME: a registered observer, lo, ekf, mras)
 
-Deactivates the active observer node (observer_lo / observer_ekf), then activates the other
+Deactivates the active observer node (observer_<name>), then activates the one asked for
 through their standard lifecycle services (<node>/get_state, <node>/change_state). The observer
 nodes hand over at a step boundary (see imftc_observers.observer_node); the tool reports the step
 at which the new observer took over. Exit codes: 0 swapped or already active, 1 the graph does not
@@ -17,7 +17,7 @@ import time
 
 def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
     ap = argparse.ArgumentParser(prog='swap_observer.sh', description=__doc__.splitlines()[0])
-    ap.add_argument('observer', help="'lo' or 'ekf': the observer to activate")
+    ap.add_argument('observer', help='the registered observer to activate (lo, ekf, mras)')
     ap.add_argument('--timeout', type=float, default=10.0, help='s to wait for each answer')
     argv = sys.argv[1:] if argv is None else argv
     ros_args = []
@@ -26,8 +26,9 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         argv, ros_args = argv[:i], argv[i:]
     a = ap.parse_args(argv)
     from imftc_common import contract as C
-    if a.observer not in C.OBSERVER_NAMES:
-        print(f"swap_observer: unknown observer '{a.observer}' (expected 'lo' or 'ekf')",
+    from imftc_observers.registry import expected, observer_types
+    if a.observer not in observer_types():
+        print(f"swap_observer: unknown observer '{a.observer}' (expected {expected()})",
               file=sys.stderr)
         return 2
     import rclpy
@@ -64,7 +65,7 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
 
     code = 0
     try:
-        names = {o: f'observer_{o}' for o in C.OBSERVER_NAMES}
+        names = {o: f'observer_{o}' for o in observer_types()}
         states = {}
         for o, n in names.items():
             r = call(node.create_client(GetState, f'/{n}/get_state'), GetState.Request(),

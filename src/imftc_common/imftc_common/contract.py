@@ -31,6 +31,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+from imftc_common.extensions import observer_names
+
 CDR_HEADER = b'\x00\x01\x00\x00'
 NS_PER_S = 1_000_000_000
 
@@ -101,7 +103,8 @@ ALL_TOPICS = (CLOCK, MOTOR_STATE, CURRENT_MEASURED, FAULT_TRUTH, ESTIMATE, VOLTA
               REFERENCE, LOAD_TORQUE, EV_STATE)
 BY_NAME = {t.name: t for t in ALL_TOPICS}
 
-OBSERVER_NAMES = ('lo', 'ekf')
+# the registered observers (imftc_observers.registry), injected by package metadata
+OBSERVER_NAMES = observer_names()
 
 # Control topic (not recorded): the observer hand-over of a runtime swap or a fail-over. The
 # observer being deactivated publishes its last estimate and the first step it did NOT compute

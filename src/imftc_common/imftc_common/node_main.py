@@ -10,7 +10,7 @@ import sys
 import time
 
 from imftc_common.lockstep import NodeFailure
-from imftc_common.scenario import ScenarioError, load
+from imftc_common.scenario import ScenarioError
 
 
 class ConfigError(ValueError):
@@ -118,9 +118,12 @@ class _Member:
         null = param(node, 'null_compute', False)
         min_subs = param(node, 'min_subscribers', -1)
         self.wait_ready = [n for n in param(node, 'wait_ready', ['']) if n]
-        if path not in scn_cache:   # composed nodes share one parse of the same file
-            scn_cache[path] = load(path)
-        self.part = module.setup(node, scn_cache[path])
+        # the module's own sections (its package's schema.load_scenario); composed nodes of
+        # one package share one parse of the same file
+        key = (path, module.load_scenario)
+        if key not in scn_cache:
+            scn_cache[key] = module.load_scenario(path)
+        self.part = module.setup(node, scn_cache[key])
         if min_subs >= 0:
             self.part.expect_subscribers(min_subs)
         if null:

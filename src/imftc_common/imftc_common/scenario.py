@@ -1,29 +1,38 @@
-"""Scenario files (ros_ws/scenarios/*.yaml): schema, validation and the objects they configure.
+"""Scenario files (ros_ws/scenarios/*.yaml): the generic schema builder and the shared sections.
 
 A scenario is the single source of truth of a run: the monolithic simulator and every graph node
 load the same file and build their core objects from it, so they cannot disagree. Unknown keys,
 wrong types and impossible values raise ``ScenarioError`` with a one-line message that names the
 offending key, e.g. ``paper.yaml: motor.Lm: Lm^2 must be < Ls*Lr ...``.
 
-Sections (all but ``scenario`` optional, defaults are the paper's):
-  scenario:          name, duration [s], Ts [s], n_sub, seed
-  motor:             imftc_plant.motor.MotorParams (the TRUE plant; paper Table 2)
-  parameter_change:  start, end [s], Rs_factor, Rr_factor (paper: +50 % between 14 s and 16 s)
-  load:              model: vehicle | constant; torque [N.m] (constant model)
-  vehicle:           imftc_ev.vehicle.VehicleParams
-  reference:         imftc_ev.driver.ReferenceParams
-  faults:            sensor: [...], dynamics: [...] (imftc_plant.faults)
-  controller:        mode: iolc | open_loop; iolc: IOLCParams; open_loop: amplitude, frequency_hz
-  observers:         lo: LOParams, ekf: EKFParams
-  ftc:               imftc_control.ftc.FTCParams
+This module is the bottom layer's part (docs/architecture.md, layers):
+
+* ``build`` / ``_coerce``: a frozen params dataclass from a YAML mapping, naming bad keys;
+* ``Section``: one top-level section of the file and the fields it gives the scenario object;
+* the sections every package shares (``COMMON_SECTIONS``), whose types live in imftc_common:
+    scenario:  RunParams (name, duration [s], Ts [s], n_sub, seed)
+    motor:     imftc_common.motor_params.MotorParams (the TRUE plant; paper Table 2)
+    load:      LoadParams (model: vehicle | constant; torque [N.m])
+    vehicle:   imftc_common.vehicle_params.VehicleParams
+  and ``BaseScenario``, the typed object they fill (with the drive-train model);
+* ``parse`` / ``load``: validate a mapping / a file against a list of sections.
+
+Each middle package declares its own sections and a ``BaseScenario`` subclass typed with their
+fields in its ``schema`` module; the full assembly (every section, the typed ``Scenario``) is
+the top's, ``imftc_bringup.scenario``. A node loads the file with the sections of its package
+(``strict=False``: the sections of other packages are left to the launcher, which validated the
+whole file before starting any node).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import pathlib
-import typing
 from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence, Type, TypeVar
+
+from imftc_common.motor_params import MotorParams
+from imftc_common.vehicle_params import VehicleParams, shaft_inertia
 
 NS_PER_S = 1_000_000_000
 
@@ -145,29 +154,6 @@ class RunParams:
 
 
 @dataclass(frozen=True)
-class ParameterChange:
-    """Section ``parameter_change``: Rs, Rr scaled by the factors for start <= t < end."""
-
-    start: float = math.inf
-    end: float = math.inf
-    Rs_factor: float = 1.0
-    Rr_factor: float = 1.0
-
-    def validate(self, prefix: str = 'parameter_change') -> None:
-        if self.end < self.start:
-            raise ValueError(f'{prefix}.end: must be >= start')
-        for k in ('Rs_factor', 'Rr_factor'):
-            v = getattr(self, k)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f'{prefix}.{k}: must be > 0, got {v!r}')
-
-    def factors(self, t: float):
-        if self.start <= t < self.end:
-            return self.Rs_factor, self.Rr_factor
-        return 1.0, 1.0
-
-
-@dataclass(frozen=True)
 class LoadParams:
     """Section ``load``: the vehicle (eq. 12-18) or a constant torque (e.g. 0 for DOL)."""
 
@@ -182,129 +168,93 @@ class LoadParams:
             raise ValueError(f'{prefix}.torque: must be finite')
 
 
-@dataclass(frozen=True)
-class OpenLoopParams:
-    """``controller.open_loop``: balanced voltage u = A (cos wt, sin wt) (DOL start)."""
-
-    amplitude: float = 311.0
-    frequency_hz: float = 50.0
-
-    def validate(self, prefix: str = 'controller.open_loop') -> None:
-        if not (math.isfinite(self.amplitude) and self.amplitude >= 0):
-            raise ValueError(f'{prefix}.amplitude: must be >= 0')
-        if not (math.isfinite(self.frequency_hz) and self.frequency_hz >= 0):
-            raise ValueError(f'{prefix}.frequency_hz: must be >= 0')
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A validated scenario; build the core objects with the helpers in imftc_bringup."""
+@dataclass(frozen=True, kw_only=True)
+class BaseScenario:
+    """The sections every package uses; packages extend it with their own (``schema`` modules)."""
 
     path: str
     run: RunParams
-    motor: typing.Any
-    parameter_change: ParameterChange
+    motor: MotorParams
     load: LoadParams
-    vehicle: typing.Any
-    reference: typing.Any
-    sensor_faults: tuple
-    dynamics_faults: tuple
-    controller_mode: str
-    iolc: typing.Any
-    open_loop: OpenLoopParams
-    lo: typing.Any
-    ekf: typing.Any
-    ftc: typing.Any
+    vehicle: VehicleParams
     raw: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
-    def drive_model(self):
+    def drive_model(self) -> MotorParams:
         """Motor parameters of the whole drive train: the wheel inertia referred to the shaft
         (J_w/G^2) is added to the motor's J when the vehicle is the load. The plant, the
         observers and the controller all use this J; only Rs/Rr change without them knowing."""
         if self.load.model != 'vehicle':
             return self.motor
-        from imftc_ev.vehicle import shaft_inertia
         return dataclasses.replace(self.motor, J=self.motor.J + shaft_inertia(self.vehicle))
 
 
-SECTIONS = ('scenario', 'motor', 'parameter_change', 'load', 'vehicle', 'reference', 'faults',
-            'controller', 'observers', 'ftc')
+@dataclass(frozen=True)
+class Section:
+    """A top-level section of a scenario file.
+
+    ``parse(value)`` gets the section's YAML value (None when absent), raises
+    ``ValueError('<key>: <reason>')`` for a bad one and returns the scenario fields it gives,
+    e.g. ``{'sensor_faults': (...), 'dynamics_faults': (...)}`` for ``faults``.
+    """
+
+    key: str
+    parse: Callable[[Any], Mapping[str, Any]]
 
 
-def parse(data, path: str = '<scenario>') -> Scenario:
-    """Validate a scenario mapping. Raises ScenarioError('<file>: <key>: <reason>')."""
-    from imftc_control.ftc import FTCParams
-    from imftc_control.iolc import IOLCParams
-    from imftc_ev.driver import ReferenceParams
-    from imftc_ev.vehicle import VehicleParams
-    from imftc_observers.ekf import EKFParams
-    from imftc_observers.luenberger import LOParams
-    from imftc_plant.faults import parse_dynamics_faults, parse_sensor_faults
-    from imftc_plant.motor import MotorParams
+def params_section(key: str, cls, attr: str = '') -> Section:
+    """The section ``key`` holding one params dataclass ``cls`` (scenario field ``attr``)."""
+    return Section(key, lambda v: {attr or key: build(cls, v, key)})
 
+
+COMMON_SECTIONS = (params_section('scenario', RunParams, 'run'),
+                   params_section('motor', MotorParams),
+                   params_section('load', LoadParams),
+                   params_section('vehicle', VehicleParams))
+
+S = TypeVar('S', bound=BaseScenario)
+
+
+def parse(data, path: str, sections: Sequence[Section], cls: Type[S], strict: bool = True) -> S:
+    """Validate a scenario mapping against ``sections``; build ``cls`` from their fields.
+
+    strict: a top-level key that is not one of the sections is an error (the full assembly);
+    otherwise it is skipped (a node's own sections). Raises ScenarioError('<file>: <key>: ...').
+    """
     name = pathlib.Path(path).name
+    keys = tuple(s.key for s in sections)
+    fields_ = {}
     try:
         if not isinstance(data, dict):
-            raise ValueError(f'top level: expected a mapping of sections {SECTIONS}')
-        for k in data:
-            if k not in SECTIONS:
-                raise ValueError(f'{k}: unknown section (allowed: {", ".join(SECTIONS)})')
+            raise ValueError(f'top level: expected a mapping of sections {keys}')
+        if strict:
+            for k in data:
+                if k not in keys:
+                    raise ValueError(f'{k}: unknown section (allowed: {", ".join(keys)})')
         if 'scenario' not in data:
             raise ValueError('scenario: missing section (needs at least duration and Ts)')
-        run = build(RunParams, data['scenario'], 'scenario')
-        motor = build(MotorParams, data.get('motor'), 'motor')
-        change = build(ParameterChange, data.get('parameter_change'), 'parameter_change')
-        load = build(LoadParams, data.get('load'), 'load')
-        vehicle = build(VehicleParams, data.get('vehicle'), 'vehicle')
-        reference = build(ReferenceParams, data.get('reference'), 'reference')
-        faults = data.get('faults') or {}
-        if not isinstance(faults, dict):
-            raise ValueError('faults: expected a mapping with keys sensor, dynamics')
-        for k in faults:
-            if k not in ('sensor', 'dynamics'):
-                raise ValueError(f'faults.{k}: unknown key (allowed: sensor, dynamics)')
-        sensor = parse_sensor_faults(faults.get('sensor') or [])
-        dynamics = parse_dynamics_faults(faults.get('dynamics') or [])
-        ctrl = data.get('controller') or {}
-        if not isinstance(ctrl, dict):
-            raise ValueError('controller: expected a mapping')
-        for k in ctrl:
-            if k not in ('mode', 'iolc', 'open_loop'):
-                raise ValueError(f'controller.{k}: unknown key (allowed: mode, iolc, open_loop)')
-        mode = ctrl.get('mode', 'iolc')
-        if mode not in ('iolc', 'open_loop'):
-            raise ValueError(f"controller.mode: expected 'iolc' or 'open_loop', got {mode!r}")
-        iolc = build(IOLCParams, ctrl.get('iolc'), 'controller.iolc')
-        open_loop = build(OpenLoopParams, ctrl.get('open_loop'), 'controller.open_loop')
-        obs = data.get('observers') or {}
-        if not isinstance(obs, dict):
-            raise ValueError('observers: expected a mapping')
-        for k in obs:
-            if k not in ('lo', 'ekf'):
-                raise ValueError(f'observers.{k}: unknown observer (allowed: lo, ekf)')
-        lo = build(LOParams, obs.get('lo'), 'observers.lo')
-        ekf = build(EKFParams, obs.get('ekf'), 'observers.ekf')
-        ftc = build(FTCParams, data.get('ftc'), 'ftc')
+        for s in sections:
+            fields_.update(s.parse(data.get(s.key)))
     except ValueError as e:
         raise ScenarioError(f'{name}: {e}') from None
-    return Scenario(path=str(path), run=run, motor=motor, parameter_change=change, load=load,
-                    vehicle=vehicle, reference=reference, sensor_faults=sensor,
-                    dynamics_faults=dynamics, controller_mode=mode, iolc=iolc,
-                    open_loop=open_loop, lo=lo, ekf=ekf, ftc=ftc, raw=data)
+    return cls(path=str(path), raw=data, **fields_)
 
 
-def load(path) -> Scenario:
-    """Read and validate a scenario file. Missing file / bad YAML -> ScenarioError (one line)."""
+def read(path) -> dict:
+    """The YAML mapping of a scenario file. Missing file / bad YAML -> ScenarioError (one line)."""
     import yaml
     p = pathlib.Path(path)
     if not p.is_file():
         raise ScenarioError(f'{path}: scenario file not found')
     try:
-        data = yaml.safe_load(p.read_text())
+        return yaml.safe_load(p.read_text())
     except yaml.YAMLError as e:
         mark = getattr(e, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark is not None else ''
         raise ScenarioError(f'{p.name}: not valid YAML{where}: '
                             f'{getattr(e, "problem", e)}') from None
-    return parse(data, str(p))
+
+
+def load(path, sections: Sequence[Section], cls: Type[S], strict: bool = True) -> S:
+    """Read and validate a scenario file against ``sections`` (see ``parse``)."""
+    return parse(read(path), str(path), sections, cls, strict)

@@ -6,6 +6,7 @@ the monolithic simulator calls the very same method, which is what makes the two
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from imftc_control.ftc import FaultTolerance, FTCParams
 from imftc_control.iolc import IOLC, IOLCParams, limit_voltage
@@ -46,6 +47,21 @@ class DriveController:
                 float(f.mode), float(f.phase if f.params.enabled else 0)) + f.identified_hz(4)
 
 
+@dataclass(frozen=True)
+class OpenLoopParams:
+    """``controller.open_loop``: balanced voltage u = A (cos wt, sin wt) (DOL start)."""
+
+    amplitude: float = 311.0
+    frequency_hz: float = 50.0
+
+    def validate(self, prefix: str = 'controller.open_loop') -> None:
+        if not (math.isfinite(self.amplitude) and self.amplitude >= 0):
+            raise ValueError(f'{prefix}.amplitude: must be >= 0')
+        if not (math.isfinite(self.frequency_hz) and self.frequency_hz >= 0):
+            raise ValueError(f'{prefix}.frequency_hz: must be >= 0')
+
+
+
 class OpenLoopSource:
     """Balanced voltage u = A (cos 2 pi f t, sin 2 pi f t) held over each period (DOL start).
 
@@ -67,10 +83,33 @@ class OpenLoopSource:
         return (0.0,) * N_FTC_FIELDS
 
 
-def make_controller(scn, Ts: float, ftc_enabled: bool = True):
-    """The controller a scenario asks for (IOLC+FTC, or the open-loop source)."""
-    if scn.controller_mode == 'open_loop':
-        return OpenLoopSource(scn.open_loop.amplitude, scn.open_loop.frequency_hz, Ts)
+@dataclass(frozen=True)
+class ControllerMode:
+    """A controller mode (scenario ``controller.mode``): its params class (sub-section
+    ``controller.<name>``) and how to build it from the scenario (not in the paper)."""
+
+    name: str
+    params: type
+    make: object          # (scn, params, Ts, ftc_enabled) -> controller with step/ftc_values
+
+
+def _make_iolc(scn, params, Ts: float, ftc_enabled: bool):
     import dataclasses
     ftc = dataclasses.replace(scn.ftc, enabled=scn.ftc.enabled and ftc_enabled)
-    return DriveController(scn.drive_model, Ts, scn.iolc, ftc)
+    return DriveController(scn.drive_model, Ts, params, ftc)
+
+
+def _make_open_loop(scn, params, Ts: float, ftc_enabled: bool):
+    return OpenLoopSource(params.amplitude, params.frequency_hz, Ts)
+
+
+# The controller modes, registered once: the scenario schema (imftc_control.schema) and
+# make_controller take them from here.
+MODES = {m.name: m for m in (ControllerMode('iolc', IOLCParams, _make_iolc),
+                             ControllerMode('open_loop', OpenLoopParams, _make_open_loop))}
+
+
+def make_controller(scn, Ts: float, ftc_enabled: bool = True):
+    """The controller a scenario asks for (IOLC+FTC, or the open-loop source)."""
+    mode = MODES[scn.controller_mode]
+    return mode.make(scn, scn.controller[mode.name], Ts, ftc_enabled)

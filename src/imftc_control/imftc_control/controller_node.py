@@ -7,6 +7,7 @@ from imftc_common import contract as C
 from imftc_common import topology as T
 from imftc_common.lockstep import Lockstep
 from imftc_common.node_main import param, run
+from imftc_control.schema import load_scenario  # noqa: F401  (node_main's loader)
 from imftc_control.stages import ControllerStage
 
 

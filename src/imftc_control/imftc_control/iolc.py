@@ -100,7 +100,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from imftc_plant.motor import MotorCoeffs, MotorParams
+from imftc_common.motor_params import MotorCoeffs, MotorParams
 
 _BUILDUP_BANDWIDTH = 500.0  # 1/s, current-loop bandwidth of the flux-build-up law
 _BUILDUP_FLUX_FACTOR = 4.0  # build-up flux target >= 4 phi_min

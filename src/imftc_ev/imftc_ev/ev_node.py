@@ -7,6 +7,7 @@ from imftc_common import contract as C
 from imftc_common import topology as T
 from imftc_common.lockstep import Lockstep
 from imftc_common.node_main import run
+from imftc_ev.schema import load_scenario  # noqa: F401  (node_main's loader)
 from imftc_ev.stages import EVStage
 
 

@@ -1,3 +1,3 @@
-"""Adaptive Luenberger observer and extended Kalman filter (core + lifecycle nodes)."""
+"""Speed and flux observers behind one interface (LO, EKF, MRAS), their registry, the lifecycle node."""
 
 from .base import ESTIMATE_NAMES, Observer, make_observer  # noqa: F401  (pure stdlib)

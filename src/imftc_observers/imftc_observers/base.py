@@ -1,4 +1,4 @@
-"""The one observer interface (paper section 4) and the factory that builds LO or EKF.
+"""The one observer interface (paper section 4) and the factory of the registered observers.
 
 Both observers (adaptive Luenberger, paper eq. 31-34, :mod:`.luenberger`; extended Kalman
 filter, paper eq. 35-38, :mod:`.ekf`) estimate
@@ -50,9 +50,10 @@ import dataclasses
 import math
 from typing import Any, List, Mapping, Optional, Sequence, Tuple
 
+from .registry import observer_type
+
 ESTIMATE_NAMES = ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
 N_ESTIMATE = 5
-OBSERVER_NAMES = ('lo', 'ekf')
 
 
 class Observer(abc.ABC):
@@ -61,7 +62,7 @@ class Observer(abc.ABC):
     Public attributes (read-only for callers; replaced, never mutated in place, every step, so a
     caller may keep a reference to the previous list/tuple):
 
-    * ``name``: ``'lo'`` or ``'ekf'``.
+    * ``name``: the registered name (imftc_observers.registry), e.g. ``'lo'``, ``'ekf'``.
     * ``x_hat``: posterior ``[i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]`` at t_k.
     * ``i_pred``: a-priori predicted stator current at t_k (from the posterior at t_{k-1}).
     * ``innovation``: ``y_k - i_pred`` (what the FTC residual, paper eq. 39, is built on).
@@ -202,13 +203,9 @@ def params_from_mapping(cls, cfg: Mapping[str, Any], prefix: str):
     return p
 
 
-def _select_config(name: str, config: Any, params_cls):
-    """Resolve the observer's own parameters from the accepted config shapes.
-
-    Accepted: ``None`` (defaults); an instance of the observer's params dataclass; a mapping or
-    object holding a sub-config under the observer's name (``{'lo': {...}, 'ekf': {...}}``, or
-    an object with ``.lo`` / ``.ekf``); or a flat mapping of that observer's keys.
-    """
+def _params(name: str, config: Any, params_cls):
+    """The observer's own parameters: ``None`` (defaults), an instance of its params dataclass,
+    or a flat mapping of its keys."""
     prefix = f'observer.{name}'
     if config is None:
         p = params_cls()
@@ -218,29 +215,19 @@ def _select_config(name: str, config: Any, params_cls):
         config.validate()
         return config
     if isinstance(config, Mapping):
-        if name in config:
-            return _select_config(name, config[name], params_cls)
-        if any(k in config for k in OBSERVER_NAMES):   # e.g. {'ekf': {...}} asked for 'lo'
-            return _select_config(name, None, params_cls)
         return params_from_mapping(params_cls, config, prefix)
-    if dataclasses.is_dataclass(config) and hasattr(config, name):
-        return _select_config(name, getattr(config, name), params_cls)
     raise ValueError(f'{prefix}: config must be None, a mapping or {params_cls.__name__}, '
                      f'got {type(config).__name__}')
 
 
 def make_observer(name: str, motor, Ts: float, config: Any = None,
                   x0: Optional[Sequence[float]] = None) -> Observer:
-    """Build the observer called ``name`` ('lo' or 'ekf') on the NOMINAL ``motor`` parameters.
+    """Build the registered observer ``name`` (imftc_observers.registry) on the NOMINAL
+    ``motor`` parameters.
 
-    ``config``: see :func:`_select_config`. ``x0``: optional initial estimate (default zeros).
-    Raises ``ValueError("observer: unknown observer 'xyz' (expected 'lo' or 'ekf')")``.
+    ``config``: see :func:`_params`. ``x0``: optional initial estimate (default zeros).
+    Raises ``ValueError("observer: unknown observer 'xyz' (expected 'lo', 'ekf' or ...)")``.
     Not in the paper (software structure).
     """
-    if name == 'lo':
-        from .luenberger import LOParams, LuenbergerObserver
-        return LuenbergerObserver(motor, Ts, _select_config('lo', config, LOParams), x0=x0)
-    if name == 'ekf':
-        from .ekf import EKFParams, ExtendedKalmanFilter
-        return ExtendedKalmanFilter(motor, Ts, _select_config('ekf', config, EKFParams), x0=x0)
-    raise ValueError(f"observer: unknown observer '{name}' (expected 'lo' or 'ekf')")
+    t = observer_type(name)
+    return t.cls(motor, Ts, _params(name, config, t.params), x0=x0)

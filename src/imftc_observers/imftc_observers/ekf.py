@@ -47,6 +47,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from .base import Observer, check_resistance_params, check_state, resistance_step
+from .registry import ObserverType
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
 
@@ -335,3 +336,6 @@ class ExtendedKalmanFilter(Observer):
         self._kap = self._a1 + self._a3 * self._a4
         self._ddel = self._jp * self._kap
         self.r_factor = kappa
+
+
+OBSERVER = ObserverType('ekf', EKFParams, ExtendedKalmanFilter)

@@ -88,6 +88,7 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 from .base import Observer, check_resistance_params, check_state, resistance_step
+from .registry import ObserverType
 
 __all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
 
@@ -304,3 +305,6 @@ class LuenbergerObserver(Observer):
         self.innovation = (er, ei)
         self.x_hat = [i1.real, i1.imag, p1.real, p1.imag, w]
         self.k += 1
+
+
+OBSERVER = ObserverType('lo', LOParams, LuenbergerObserver)

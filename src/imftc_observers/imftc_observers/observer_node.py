@@ -41,6 +41,8 @@ from imftc_common import contract as C
 from imftc_common import topology as T
 from imftc_common.lockstep import STANDBY_WINDOW, Lockstep, NodeFailure
 from imftc_common.node_main import ConfigError, param, run
+from imftc_observers.registry import expected, observer_types
+from imftc_observers.schema import load_scenario  # noqa: F401  (node_main's loader)
 from imftc_observers.stages import ObserverStage
 
 # Steps of the active observer's estimates the standby keeps to re-send after a fail-over (the
@@ -53,9 +55,9 @@ class ObserverNode(LifecycleNode):
 
     def setup(self, scn):
         name = param(self, 'observer', '')
-        if name not in C.OBSERVER_NAMES:
+        if name not in observer_types():
             raise ConfigError(f"parameter observer: unknown observer '{name}' "
-                              f"(expected {' or '.join(repr(o) for o in C.OBSERVER_NAMES)})")
+                              f"(expected {expected()})")
         active = param(self, 'active', True)
         self.failover = param(self, 'failover', True)
         # fault-injection hook of the fail-over tests: raise in the estimation of this step

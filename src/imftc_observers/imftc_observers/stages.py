@@ -34,8 +34,7 @@ class ObserverStage:
     """
 
     def __init__(self, scn, name: str):
-        cfg = scn.lo if name == 'lo' else scn.ekf
-        self.obs = make_observer(name, scn.drive_model, scn.run.Ts, cfg)
+        self.obs = make_observer(name, scn.drive_model, scn.run.Ts, scn.observers[name])
         self.name = self.obs.name
 
     def step(self, meas, volt_prev, ftc_prev):

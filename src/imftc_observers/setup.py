@@ -24,6 +24,7 @@ setup(
         'imftc.observers': [
             'lo = imftc_observers.luenberger:OBSERVER',
             'ekf = imftc_observers.ekf:OBSERVER',
+            'mras = imftc_observers.mras:OBSERVER',
         ],
     },
 )

@@ -1,8 +1,8 @@
 """The rotor-flux MRAS speed estimator (Schauder 1992), on the open-loop plant of the observer
 tests: 311 V / 50 Hz, 200 V / 35 Hz, reverse rotation, each with a 5 N.m load step at 1 s.
 
-Not wired into the graph yet: the observer registry that takes it (issue: architecture) comes
-next. The bounds below are what this estimator can do on nominal parameters and exact (noise-
+Wired through the observer registry (imftc_observers.registry: its OBSERVER entry point);
+tests/graph/test_mras.py runs it in the graph. The bounds below are what this estimator can do on nominal parameters and exact (noise-
 free) currents, with the reasons in each test.
 """
 from __future__ import annotations
@@ -68,3 +68,17 @@ def test_reset_is_bumpless_and_parameters_are_validated():
     for bad in (dict(omega_b=0.0), dict(omega_c=-1.0), dict(phi_min=float('nan'))):
         with pytest.raises(ValueError, match=f'observers.mras.{next(iter(bad))}'):
             MRASParams(**bad).validate()
+
+
+def test_registered_and_configured_from_the_scenario():
+    """The registry builds it from the scenario's observers.mras section; a bad value there is a
+    one-line error naming the key (as for the LO's and the EKF's)."""
+    from imftc_bringup.scenario import ScenarioError, parse
+    from imftc_observers.base import make_observer
+    base = {'scenario': {'name': 'case', 'duration': 1.0, 'Ts': 2.0e-4}}
+    scn = parse({**base, 'observers': {'mras': {'omega_b': 80.0}}}, 'x.yaml')
+    obs = make_observer('mras', scn.drive_model, scn.run.Ts, scn.observers['mras'])
+    assert isinstance(obs, MRASObserver) and obs.Kp == 80.0 / 2
+    assert parse(base, 'x.yaml').observers['mras'] == MRASParams()
+    with pytest.raises(ScenarioError, match=r'^x\.yaml: observers\.mras\.omega_c: must be a finite'):
+        parse({**base, 'observers': {'mras': {'omega_c': -1.0}}}, 'x.yaml')

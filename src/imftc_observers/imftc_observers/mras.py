@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 from .base import Observer, check_state
+from .registry import ObserverType
 
 
 @dataclass(frozen=True)
@@ -147,3 +148,6 @@ class MRASObserver(Observer):
         self.i_pred = (i_pred.real, i_pred.imag)
         self.innovation = (y_alpha - i_pred.real, y_beta - i_pred.imag)
         self.k += 1
+
+
+OBSERVER = ObserverType('mras', MRASParams, MRASObserver)

@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from imftc_plant.faults import (
-    DynamicsFault, DynamicsFaultSource, HarmonicComponent, SensorFault, SensorFaultInjector,
-    dynamics_fault, exosystem_state, harmonic_exosystem, parse_dynamics_faults,
-    parse_sensor_faults)
 from imftc_common.motor_params import MotorParams
+from imftc_plant.faults import (
+    SENSOR_FAULTS, DropoutFault, DynamicsFault, DynamicsFaultSource, GainFault, HarmonicComponent,
+    HarmonicFault, NoiseFault, OffsetFault, SensorFaultInjector, StuckFault, dynamics_fault,
+    exosystem_state, harmonic_exosystem, parse_dynamics_faults, parse_sensor_faults)
 from imftc_plant.motor import clarke, derivatives, inverse_clarke
 
 TOL = 1e-12
@@ -44,7 +44,7 @@ COMPS = (HarmonicComponent(50.0, 0.8, 0.1), HarmonicComponent(150.0, 0.3, -1.2),
 # No-fault path
 # ---------------------------------------------------------------------------------------------
 def test_no_fault_returns_inputs_bitwise():
-    inj = SensorFaultInjector([SensorFault('offset', 'a', 1.0, 2.0, bias=0.5)], seed=3)
+    inj = SensorFaultInjector([OffsetFault('a', 1.0, 2.0, bias=0.5)], seed=3)
     # Show the check is meaningful: the Clarke round trip is NOT bitwise for some inputs.
     rng = np.random.default_rng(0)
     samples = [(float(a), float(b)) for a, b in rng.normal(0, 5, (200, 2))]
@@ -64,7 +64,7 @@ def test_no_fault_returns_inputs_bitwise():
 # ---------------------------------------------------------------------------------------------
 def test_harmonic_alpha_beta_matches_eq7_sample_by_sample():
     start, end = 0.02, 0.05
-    inj = SensorFaultInjector([SensorFault('harmonic', 'alpha_beta', start, end,
+    inj = SensorFaultInjector([HarmonicFault('alpha_beta', start, end,
                                            components=COMPS)], seed=0)
     n_on = 0
     for k in range(700):
@@ -88,9 +88,9 @@ def test_harmonic_alpha_beta_matches_eq7_sample_by_sample():
 def test_alpha_beta_fast_path_equals_general_chain():
     # A zero-bias offset forces the full a,b,c chain; by linearity of Clarke it must add
     # exactly eq. 7, so both paths agree to rounding.
-    h = SensorFault('harmonic', 'alpha_beta', 0.0, components=COMPS)
+    h = HarmonicFault('alpha_beta', 0.0, components=COMPS)
     fast = SensorFaultInjector([h], seed=0)
-    full = SensorFaultInjector([h, SensorFault('offset', 'a', 0.0, bias=0.0)], seed=0)
+    full = SensorFaultInjector([h, OffsetFault('a', 0.0, bias=0.0)], seed=0)
     for k in range(200):
         t = k * 3.7e-4
         ia, ib = currents(t)
@@ -120,7 +120,7 @@ def test_single_phase_harmonic_through_clarke():
     # i_a += A sin(wt+phi): alpha += (2/3) A sin(wt+phi), beta unchanged (phase a has no
     # beta component in the amplitude-invariant Clarke transform).
     c = HarmonicComponent(100.0, 0.5, 0.4)
-    inj = SensorFaultInjector([SensorFault('harmonic', 'a', 0.0, components=(c,))], seed=0)
+    inj = SensorFaultInjector([HarmonicFault('a', 0.0, components=(c,))], seed=0)
     for k in range(100):
         t = k * 1.3e-4
         ia, ib = currents(t)
@@ -142,7 +142,7 @@ def test_single_phase_harmonic_through_clarke():
 ])
 def test_offset_bias_seen_through_clarke(channel, expected):
     d = 0.25
-    inj = SensorFaultInjector([SensorFault('offset', channel, 0.1, 0.2, bias=d)], seed=0)
+    inj = SensorFaultInjector([OffsetFault(channel, 0.1, 0.2, bias=d)], seed=0)
     for t in (0.05, 0.1, 0.15, np.nextafter(0.2, 0.0), 0.2, 0.3):
         ia, ib = currents(t)
         ma, mb = inj.measure(t, ia, ib)
@@ -157,8 +157,8 @@ def test_offset_bias_seen_through_clarke(channel, expected):
 
 def test_gain_error_through_clarke():
     g = 0.1
-    inj_a = SensorFaultInjector([SensorFault('gain', 'a', 0.0, gain_error=g)], seed=0)
-    inj_b = SensorFaultInjector([SensorFault('gain', 'b', 0.0, gain_error=g)], seed=0)
+    inj_a = SensorFaultInjector([GainFault('a', 0.0, gain_error=g)], seed=0)
+    inj_b = SensorFaultInjector([GainFault('b', 0.0, gain_error=g)], seed=0)
     for k in range(50):
         t = k * 4.1e-4
         ia, ib = currents(t)
@@ -174,8 +174,8 @@ def test_gain_error_through_clarke():
 
 
 def test_dropout_through_clarke():
-    inj_a = SensorFaultInjector([SensorFault('dropout', 'a', 0.01, 0.02)], seed=0)
-    inj_b = SensorFaultInjector([SensorFault('dropout', 'b', 0.01, 0.02)], seed=0)
+    inj_a = SensorFaultInjector([DropoutFault('a', 0.01, 0.02)], seed=0)
+    inj_b = SensorFaultInjector([DropoutFault('b', 0.01, 0.02)], seed=0)
     for k in range(300):
         t = k * 1e-4
         ia, ib = currents(t)
@@ -200,7 +200,7 @@ def test_dropout_through_clarke():
 # ---------------------------------------------------------------------------------------------
 def test_stuck_holds_first_active_sample_then_releases():
     start, end = 0.01055, 0.02   # between samples: first active sample is t = 0.0106
-    inj = SensorFaultInjector([SensorFault('stuck', 'a', start, end)], seed=0)
+    inj = SensorFaultInjector([StuckFault('a', start, end)], seed=0)
     frozen = None
     for k in range(300):
         t = k * 1e-4
@@ -221,8 +221,8 @@ def test_stuck_holds_first_active_sample_then_releases():
 
 
 def test_stuck_at_given_value_and_memory_cleared_after_end():
-    inj = SensorFaultInjector([SensorFault('stuck', 'c', 1.0, 2.0, value=3.0),
-                               SensorFault('stuck', 'b', 1.0, 2.0)], seed=0)
+    inj = SensorFaultInjector([StuckFault('c', 1.0, 2.0, value=3.0),
+                               StuckFault('b', 1.0, 2.0)], seed=0)
     for t, (ia, ib) in ((1.0, (1.0, 2.0)), (1.5, (-4.0, 0.5))):
         ma, mb = inj.measure(t, ia, ib)
         xa = inverse_clarke(ia, ib)[0]
@@ -238,9 +238,9 @@ def test_stuck_at_given_value_and_memory_cleared_after_end():
 # ---------------------------------------------------------------------------------------------
 def test_noise_std_mean_and_clarke_projection():
     s_a, s_b, s_c = 0.2, 0.1, 0.3
-    inj = SensorFaultInjector([SensorFault('noise', 'a', 0.0, std=s_a),
-                               SensorFault('noise', 'b', 0.0, std=s_b),
-                               SensorFault('noise', 'c', 0.0, std=s_c)], seed=42)
+    inj = SensorFaultInjector([NoiseFault('a', 0.0, std=s_a),
+                               NoiseFault('b', 0.0, std=s_b),
+                               NoiseFault('c', 0.0, std=s_c)], seed=42)
     n = 200_000
     err = np.empty((n, 5))
     for k in range(n):
@@ -264,8 +264,8 @@ def test_noise_std_mean_and_clarke_projection():
 
 
 def test_noise_reproducible_with_seed_and_reset():
-    faults = [SensorFault('noise', 'a', 0.01, 0.03, std=0.5),
-              SensorFault('noise', 'b', 0.02, std=0.2)]
+    faults = [NoiseFault('a', 0.01, 0.03, std=0.5),
+              NoiseFault('b', 0.02, std=0.2)]
 
     def run(inj):
         return [inj.measure(k * 1e-4, *currents(k * 1e-4)) for k in range(3000)]
@@ -292,12 +292,12 @@ def test_noise_reproducible_with_seed_and_reset():
 # ---------------------------------------------------------------------------------------------
 def test_overlapping_faults_follow_documented_order():
     seed = 11
-    faults = [SensorFault('harmonic', 'alpha_beta', 0.0, components=COMPS[:2]),
-              SensorFault('offset', 'a', 0.0, bias=0.2),
-              SensorFault('gain', 'a', 0.0, gain_error=0.1),      # gain applies before offset
-              SensorFault('gain', 'a', 0.0, gain_error=-0.05),    # gains multiply
-              SensorFault('noise', 'b', 0.0, std=0.05),
-              SensorFault('dropout', 'c', 0.0)]                   # overrides the harmonic on c
+    faults = [HarmonicFault('alpha_beta', 0.0, components=COMPS[:2]),
+              OffsetFault('a', 0.0, bias=0.2),
+              GainFault('a', 0.0, gain_error=0.1),      # gain applies before offset
+              GainFault('a', 0.0, gain_error=-0.05),    # gains multiply
+              NoiseFault('b', 0.0, std=0.05),
+              DropoutFault('c', 0.0)]                   # overrides the harmonic on c
     inj = SensorFaultInjector(faults, seed=seed)
     z = np.random.default_rng(seed).standard_normal(1024)
     for k in range(100):
@@ -315,8 +315,8 @@ def test_overlapping_faults_follow_documented_order():
 @pytest.mark.parametrize('order, expected_c', [(('stuck', 'dropout'), 0.0),
                                                (('dropout', 'stuck'), 5.0)])
 def test_last_override_wins(order, expected_c):
-    mk = {'stuck': SensorFault('stuck', 'c', 0.0, value=5.0),
-          'dropout': SensorFault('dropout', 'c', 0.0)}
+    mk = {'stuck': StuckFault('c', 0.0, value=5.0),
+          'dropout': DropoutFault('c', 0.0)}
     inj = SensorFaultInjector([mk[o] for o in order], seed=0)
     inj.measure(0.1, 1.0, 2.0)
     assert inj.last_error()[4] + inverse_clarke(1.0, 2.0)[2] == pytest.approx(expected_c,
@@ -325,9 +325,9 @@ def test_last_override_wins(order, expected_c):
 
 def test_stuck_freezes_prior_faults_and_ignores_later_ones():
     # offset active before the stuck onset is frozen in; an offset that starts later is masked
-    inj = SensorFaultInjector([SensorFault('offset', 'a', 0.0, bias=0.5),
-                               SensorFault('stuck', 'a', 1.0, 3.0),
-                               SensorFault('offset', 'a', 2.0, bias=10.0)], seed=0)
+    inj = SensorFaultInjector([OffsetFault('a', 0.0, bias=0.5),
+                               StuckFault('a', 1.0, 3.0),
+                               OffsetFault('a', 2.0, bias=10.0)], seed=0)
     inj.measure(1.0, 2.0, 0.0)                    # a = 2 + 0.5 frozen
     for t in (1.5, 2.0, 2.9):
         inj.measure(t, -1.0, 1.0)
@@ -341,7 +341,7 @@ def test_stuck_freezes_prior_faults_and_ignores_later_ones():
 # truth() and determinism of a whole scenario
 # ---------------------------------------------------------------------------------------------
 def test_truth_reports_last_measure_without_consuming_noise():
-    faults = [SensorFault('noise', 'a', 0.0, std=0.3), SensorFault('offset', 'b', 0.0, bias=1.0)]
+    faults = [NoiseFault('a', 0.0, std=0.3), OffsetFault('b', 0.0, bias=1.0)]
     a = SensorFaultInjector(faults, seed=5)
     b = SensorFaultInjector(faults, seed=5)
     for k in range(50):
@@ -484,14 +484,12 @@ def test_parse_error_index_and_dynamics_errors():
 
 def test_dataclass_validate_and_injector_checks():
     with pytest.raises(ValueError, match=r'^faults\[1\]\.std: must be >= 0'):
-        SensorFaultInjector([SensorFault('dropout', 'a', 0.0),
-                             SensorFault('noise', 'b', 0.0, std=-0.1)], seed=0)
-    with pytest.raises(ValueError, match=r'^faults\[0\]\.bias: not used by type'):
-        SensorFaultInjector([SensorFault('gain', 'a', 0.0, gain_error=0.1, bias=1.0)])
-    with pytest.raises(ValueError, match=r'^faults\[0\]\.type: unknown'):
-        SensorFault('bias', 'a', 0.0).validate('faults[0]')
+        SensorFaultInjector([DropoutFault('a', 0.0),
+                             NoiseFault('b', 0.0, std=-0.1)], seed=0)
+    with pytest.raises(TypeError, match='bias'):     # one class per type: only its own keys
+        GainFault('a', 0.0, gain_error=0.1, bias=1.0)
     with pytest.raises(ValueError, match=r'^faults\[0\]\.end:'):
-        SensorFault('dropout', 'a', 0.0, end=math.nan).validate('faults[0]')
+        DropoutFault('a', 0.0, end=math.nan).validate('faults[0]')
     with pytest.raises(ValueError, match=r'^seed:'):
         SensorFaultInjector([], seed=-1)
     with pytest.raises(ValueError, match=r'^faults\[0\]: must be a SensorFault'):
@@ -499,4 +497,21 @@ def test_dataclass_validate_and_injector_checks():
     with pytest.raises(ValueError, match=r'^faults\[0\]\.components:'):
         DynamicsFaultSource([DynamicsFault((), 0.0)])
     with pytest.raises(Exception):                 # frozen dataclass
-        SensorFault('dropout', 'a', 0.0).start = 1.0
+        DropoutFault('a', 0.0).start = 1.0
+
+
+def test_fault_type_registry_and_yaml_path():
+    """One class per sensor fault type, registered once; the YAML parser takes the types and
+    their keys from the registry and builds every type through the scenario builder."""
+    assert set(SENSOR_FAULTS) == {'harmonic', 'offset', 'gain', 'stuck', 'dropout', 'noise'}
+    items = [{'type': 'harmonic', 'channel': 'a', 'start': 0,
+              'components': [{'frequency_hz': 1, 'amplitude': 1}]},
+             {'type': 'offset', 'channel': 'a', 'start': 0, 'bias': 1},
+             {'type': 'gain', 'channel': 'a', 'start': 0, 'gain_error': 0.1},
+             {'type': 'stuck', 'channel': 'a', 'start': 0},
+             {'type': 'dropout', 'channel': 'a', 'start': 0},
+             {'type': 'noise', 'channel': 'a', 'start': 0, 'std': 0.1}]
+    parsed = parse_sensor_faults(items)
+    assert [type(f) for f in parsed] == list(SENSOR_FAULTS.values())
+    assert all(f.type == d['type'] for f, d in zip(parsed, items))
+    assert parsed[1].bias == 1.0 and isinstance(parsed[1].bias, float)

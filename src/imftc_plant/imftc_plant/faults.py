@@ -52,9 +52,10 @@ rotation sense of the (sin, cos) pair).
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+from typing import ClassVar, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -62,35 +63,11 @@ from .motor import clarke, inverse_clarke
 
 TWO_PI = 2.0 * math.pi
 
-SENSOR_FAULT_TYPES = ('harmonic', 'offset', 'gain', 'stuck', 'dropout', 'noise')
 PHASE_CHANNELS = ('a', 'b', 'c')
 HARMONIC_CHANNELS = ('alpha_beta',) + PHASE_CHANNELS
 DYNAMICS_FAULT_TYPE = 'dynamics_harmonic'
-
-# Type-specific keys of a sensor fault (besides type, channel, start, end).
-_TYPE_KEYS = {
-    'harmonic': ('components',),
-    'offset': ('bias',),
-    'gain': ('gain_error',),
-    'stuck': ('value',),
-    'dropout': (),
-    'noise': ('std',),
-}
-_REQUIRED_TYPE_KEYS = {
-    'harmonic': ('components',),
-    'offset': ('bias',),
-    'gain': ('gain_error',),
-    'stuck': (),
-    'dropout': (),
-    'noise': ('std',),
-}
-_COMMON_SENSOR_KEYS = ('type', 'channel', 'start', 'end')
-_ALL_SENSOR_KEYS = frozenset(_COMMON_SENSOR_KEYS + ('components', 'bias', 'gain_error',
-                                                   'value', 'std'))
 _DYNAMICS_KEYS = frozenset(('type', 'components', 'start', 'end'))
 _COMPONENT_KEYS = frozenset(('frequency_hz', 'amplitude', 'phase'))
-# Field defaults used to detect "field set but not used by this type".
-_FIELD_DEFAULTS = {'components': (), 'bias': 0.0, 'gain_error': 0.0, 'value': None, 'std': 0.0}
 
 
 def _is_real(v) -> bool:
@@ -148,67 +125,172 @@ def _validate_components(components, prefix: str) -> None:
         c.validate(f'{prefix}.components[{k}]')
 
 
+class _PlanBuilder:
+    """What the active faults of one interval add up to (filled by each fault's ``add_to``)."""
+
+    def __init__(self):
+        self.ab = []                       # (omega, A, phi) of the alpha-beta harmonics
+        self.phase = False                 # a per-phase fault is active
+        self.gain = [1.0, 1.0, 1.0]
+        self.offset = [0.0, 0.0, 0.0]
+        self.ph_harm = [[], [], []]
+        self.noise = []                    # (phase, std), in list order
+        self.override = []                 # (phase, fault index, value or None), list order
+        self.stuck_ids = set()             # stuck faults frozen at their first active output
+
+
 @dataclass(frozen=True)
 class SensorFault:
-    """One current-sensor fault, active for ``start <= t < end`` (seconds).
+    """One current-sensor fault on ``channel``, active for ``start <= t < end`` (seconds).
 
-    Fields by ``type`` (other type-specific fields must stay at their defaults):
-
-    * ``harmonic`` - ``components`` (tuple of :class:`HarmonicComponent`, amplitudes in A).
-      ``channel='alpha_beta'``: paper eq. 6-7, ``i_alpha += sum A sin(w t + phi)``,
-      ``i_beta += sum A cos(w t + phi)``. ``channel`` in a/b/c: ``i_x += sum A sin(w t + phi)``
-      (not in the paper).
-    * ``offset`` - ``bias`` (A): ``i_x += bias``.
-    * ``gain``   - ``gain_error`` (-): ``i_x = (1 + gain_error) i_x``.
-    * ``stuck``  - ``value`` (A) or None: output frozen at ``value``, or at the sensor's output
-      at the first active sample when None.
-    * ``dropout`` - output 0.
-    * ``noise``  - ``std`` (A): additive zero-mean Gaussian noise.
-
+    The base of the sensor fault types; each type is one small subclass below, registered in
+    ``SENSOR_FAULTS`` (type name -> class), which the YAML parser takes the types, their keys
+    and their required keys from. A type says what it does to the measurement in ``add_to``
+    (the injector's per-interval plan; the order of the chain is the module docstring's).
     Offset/gain/stuck/dropout/noise are not in the paper (classical current-sensor faults).
     """
 
-    type: str
     channel: str
     start: float
     end: float = math.inf
-    components: Tuple[HarmonicComponent, ...] = ()
-    bias: float = 0.0
-    gain_error: float = 0.0
-    value: Optional[float] = None
-    std: float = 0.0
+
+    type: ClassVar[str] = ''
+    CHANNELS: ClassVar[tuple] = PHASE_CHANNELS
+    REQUIRED: ClassVar[tuple] = ()         # type keys a YAML entry must give
 
     def validate(self, prefix: str = 'fault') -> None:
         """Raise ValueError('<prefix>.<key>: reason') (e.g. 'faults[2].std: ...')."""
-        if self.type not in SENSOR_FAULT_TYPES:
-            raise ValueError(f'{prefix}.type: unknown sensor fault type {self.type!r}; '
-                             f'expected one of {SENSOR_FAULT_TYPES}')
-        allowed = HARMONIC_CHANNELS if self.type == 'harmonic' else PHASE_CHANNELS
-        if self.channel not in allowed:
+        if self.channel not in self.CHANNELS:
             raise ValueError(f'{prefix}.channel: {self.channel!r} is not valid for type '
-                             f'{self.type!r}; expected one of {allowed}')
+                             f'{self.type!r}; expected one of {self.CHANNELS}')
         _check_window(self.start, self.end, prefix)
-        used = _TYPE_KEYS[self.type]
-        for key, default in _FIELD_DEFAULTS.items():
-            if key not in used and getattr(self, key) != default:
-                raise ValueError(f'{prefix}.{key}: not used by type {self.type!r}')
-        if self.type == 'harmonic':
-            _validate_components(self.components, prefix)
-        elif self.type == 'offset':
-            _check_finite(self.bias, f'{prefix}.bias')
-        elif self.type == 'gain':
-            _check_finite(self.gain_error, f'{prefix}.gain_error')
-        elif self.type == 'stuck':
-            if self.value is not None:
-                _check_finite(self.value, f'{prefix}.value')
-        elif self.type == 'noise':
-            _check_finite(self.std, f'{prefix}.std')
-            if self.std < 0:
-                raise ValueError(f'{prefix}.std: must be >= 0, got {self.std!r}')
 
     def active(self, t: float) -> bool:
         """True for start <= t < end."""
         return self.start <= t < self.end
+
+    def add_to(self, plan: _PlanBuilder, i: int) -> None:
+        """Add this fault (index i of the injector's list) to an interval's plan."""
+        raise NotImplementedError
+
+    @property
+    def _j(self) -> int:
+        return PHASE_CHANNELS.index(self.channel)
+
+
+@dataclass(frozen=True, kw_only=True)
+class HarmonicFault(SensorFault):
+    """``components`` (tuple of :class:`HarmonicComponent`, amplitudes in A).
+    ``channel='alpha_beta'``: paper eq. 6-7, ``i_alpha += sum A sin(w t + phi)``,
+    ``i_beta += sum A cos(w t + phi)``. ``channel`` in a/b/c: ``i_x += sum A sin(w t + phi)``
+    (not in the paper)."""
+
+    components: Tuple[HarmonicComponent, ...]
+    type: ClassVar[str] = 'harmonic'
+    CHANNELS: ClassVar[tuple] = HARMONIC_CHANNELS
+    REQUIRED: ClassVar[tuple] = ('components',)
+
+    def validate(self, prefix: str = 'fault') -> None:
+        super().validate(prefix)
+        _validate_components(self.components, prefix)
+
+    def add_to(self, plan, i):
+        terms = [(c.omega, c.amplitude, c.phase) for c in self.components]
+        if self.channel == 'alpha_beta':
+            plan.ab.extend(terms)
+        else:
+            plan.phase = True
+            plan.ph_harm[self._j].extend(terms)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OffsetFault(SensorFault):
+    """``bias`` (A): ``i_x += bias``."""
+
+    bias: float
+    type: ClassVar[str] = 'offset'
+    REQUIRED: ClassVar[tuple] = ('bias',)
+
+    def validate(self, prefix: str = 'fault') -> None:
+        super().validate(prefix)
+        _check_finite(self.bias, f'{prefix}.bias')
+
+    def add_to(self, plan, i):
+        plan.phase = True
+        plan.offset[self._j] += self.bias
+
+
+@dataclass(frozen=True, kw_only=True)
+class GainFault(SensorFault):
+    """``gain_error`` (-): ``i_x = (1 + gain_error) i_x``."""
+
+    gain_error: float
+    type: ClassVar[str] = 'gain'
+    REQUIRED: ClassVar[tuple] = ('gain_error',)
+
+    def validate(self, prefix: str = 'fault') -> None:
+        super().validate(prefix)
+        _check_finite(self.gain_error, f'{prefix}.gain_error')
+
+    def add_to(self, plan, i):
+        plan.phase = True
+        plan.gain[self._j] *= 1.0 + self.gain_error
+
+
+@dataclass(frozen=True, kw_only=True)
+class StuckFault(SensorFault):
+    """``value`` (A) or None: output frozen at ``value``, or at the sensor's output at the
+    first active sample when None."""
+
+    value: Optional[float] = None
+    type: ClassVar[str] = 'stuck'
+
+    def validate(self, prefix: str = 'fault') -> None:
+        super().validate(prefix)
+        if self.value is not None:
+            _check_finite(self.value, f'{prefix}.value')
+
+    def add_to(self, plan, i):
+        plan.phase = True
+        plan.override.append((self._j, i, self.value))
+        if self.value is None:
+            plan.stuck_ids.add(i)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DropoutFault(SensorFault):
+    """Output 0."""
+
+    type: ClassVar[str] = 'dropout'
+
+    def add_to(self, plan, i):
+        plan.phase = True
+        plan.override.append((self._j, i, 0.0))
+
+
+@dataclass(frozen=True, kw_only=True)
+class NoiseFault(SensorFault):
+    """``std`` (A): additive zero-mean Gaussian noise."""
+
+    std: float
+    type: ClassVar[str] = 'noise'
+    REQUIRED: ClassVar[tuple] = ('std',)
+
+    def validate(self, prefix: str = 'fault') -> None:
+        super().validate(prefix)
+        _check_finite(self.std, f'{prefix}.std')
+        if self.std < 0:
+            raise ValueError(f'{prefix}.std: must be >= 0, got {self.std!r}')
+
+    def add_to(self, plan, i):
+        plan.phase = True
+        plan.noise.append((self._j, self.std))
+
+
+# The sensor fault types, registered once (type name -> class): the YAML parser, the scenario
+# schema and the docs take them from here.
+SENSOR_FAULTS = {c.type: c for c in (HarmonicFault, OffsetFault, GainFault, StuckFault,
+                                     DropoutFault, NoiseFault)}
 
 
 @dataclass(frozen=True)
@@ -296,43 +378,18 @@ class _Plan:
                  'stuck_ids')
 
     def __init__(self, faults, active_ids):
-        ch_idx = {'a': 0, 'b': 1, 'c': 2}
-        self.n_active = len(active_ids)
-        ab = []
-        gain = [1.0, 1.0, 1.0]
-        offset = [0.0, 0.0, 0.0]
-        ph_harm = [[], [], []]
-        noise = []
-        override = []
-        phase = False
+        p = _PlanBuilder()
         for i in active_ids:
-            f = faults[i]
-            if f.type == 'harmonic' and f.channel == 'alpha_beta':
-                ab.extend((c.omega, c.amplitude, c.phase) for c in f.components)
-                continue
-            phase = True
-            j = ch_idx[f.channel]
-            if f.type == 'gain':
-                gain[j] *= 1.0 + f.gain_error
-            elif f.type == 'offset':
-                offset[j] += f.bias
-            elif f.type == 'harmonic':
-                ph_harm[j].extend((c.omega, c.amplitude, c.phase) for c in f.components)
-            elif f.type == 'noise':
-                noise.append((j, f.std))
-            elif f.type == 'stuck':
-                override.append((j, i, f.value))
-            elif f.type == 'dropout':
-                override.append((j, i, 0.0))
-        self.ab = tuple(ab)
-        self.phase = phase
-        self.gain = tuple(gain)
-        self.offset = tuple(offset)
-        self.ph_harm = tuple(tuple(h) for h in ph_harm)
-        self.noise = tuple(noise)
-        self.override = tuple(override)
-        self.stuck_ids = frozenset(i for i in active_ids
-                                   if faults[i].type == 'stuck' and faults[i].value is None)
+            faults[i].add_to(p, i)
+        self.n_active = len(active_ids)
+        self.ab = tuple(p.ab)
+        self.phase = p.phase
+        self.gain = tuple(p.gain)
+        self.offset = tuple(p.offset)
+        self.ph_harm = tuple(tuple(h) for h in p.ph_harm)
+        self.noise = tuple(p.noise)
+        self.override = tuple(p.override)
+        self.stuck_ids = frozenset(p.stuck_ids)
 
 
 class SensorFaultInjector:
@@ -589,47 +646,54 @@ def _parse_components(items, prefix: str) -> Tuple[HarmonicComponent, ...]:
     return tuple(out)
 
 
-def parse_sensor_faults(items, prefix: str = 'faults.sensor') -> Tuple[SensorFault, ...]:
-    """Build validated SensorFaults from a list of dicts (YAML), naming offending keys.
+def _fault_keys(cls) -> tuple:
+    return ('type',) + tuple(f.name for f in dataclasses.fields(cls))
 
-    Each dict: ``type``, ``channel``, ``start`` (required), ``end`` (optional; None, .inf or
-    'inf' mean never), plus the type's keys: harmonic ``components`` (list of
-    ``{frequency_hz, amplitude, phase}``), offset ``bias``, gain ``gain_error``, stuck
-    ``value`` (optional), noise ``std``. None/empty list -> no faults. Not in the paper.
+
+def parse_sensor_faults(items, prefix: str = 'faults.sensor') -> Tuple[SensorFault, ...]:
+    """Build validated sensor faults from a list of dicts (YAML), naming offending keys.
+
+    Each dict: ``type`` (a key of SENSOR_FAULTS), ``channel``, ``start`` (required), ``end``
+    (optional; None, .inf or 'inf' mean never), plus the type's own keys (its class's fields:
+    harmonic ``components``, a list of ``{frequency_hz, amplitude, phase}``; offset ``bias``;
+    gain ``gain_error``; stuck ``value`` (optional); noise ``std``). The numbers are read here,
+    the object is made by the scenario builder (imftc_common.scenario.build), which checks the
+    keys against the class and validates it. None/empty list -> no faults. Not in the paper.
     """
+    from imftc_common.scenario import build
     if items is None:
         return ()
     if not isinstance(items, (list, tuple)):
         raise ValueError(f'{prefix}: must be a list, got {type(items).__name__}')
+    every_key = {k for c in SENSOR_FAULTS.values() for k in _fault_keys(c)}
     out = []
     for i, d in enumerate(items):
         p = f'{prefix}[{i}]'
-        _check_mapping(d, p, _ALL_SENSOR_KEYS)
+        _check_mapping(d, p, every_key)
         for key in ('type', 'channel', 'start'):
             if key not in d:
                 raise ValueError(f'{p}.{key}: missing required key')
-        typ = d['type']
-        if typ not in SENSOR_FAULT_TYPES:
-            raise ValueError(f'{p}.type: unknown sensor fault type {typ!r}; '
-                             f'expected one of {SENSOR_FAULT_TYPES}')
+        cls = SENSOR_FAULTS.get(d['type'])
+        if cls is None:
+            raise ValueError(f'{p}.type: unknown sensor fault type {d["type"]!r}; '
+                             f'expected one of {tuple(SENSOR_FAULTS)}')
         for key in d:
-            if key not in _COMMON_SENSOR_KEYS and key not in _TYPE_KEYS[typ]:
-                raise ValueError(f'{p}.{key}: not valid for type {typ!r}')
-        for key in _REQUIRED_TYPE_KEYS[typ]:
+            if key not in _fault_keys(cls):
+                raise ValueError(f'{p}.{key}: not valid for type {cls.type!r}')
+        for key in cls.REQUIRED:
             if key not in d:
-                raise ValueError(f'{p}.{key}: missing required key for type {typ!r}')
-        kw = {}
-        if 'components' in d:
-            kw['components'] = _parse_components(d['components'], f'{p}.components')
+                raise ValueError(f'{p}.{key}: missing required key for type {cls.type!r}')
+        kw = {k: v for k, v in d.items() if k != 'type'}
+        kw['start'] = _num(d['start'], f'{p}.start')
+        kw['end'] = _num(d.get('end'), f'{p}.end', allow_inf=True)
         for key in ('bias', 'gain_error', 'std'):
             if key in d:
                 kw[key] = _num(d[key], f'{p}.{key}')
+        if 'components' in d:
+            kw['components'] = _parse_components(d['components'], f'{p}.components')
         if d.get('value') is not None:
             kw['value'] = _num(d['value'], f'{p}.value')
-        f = SensorFault(type=typ, channel=d['channel'], start=_num(d['start'], f'{p}.start'),
-                        end=_num(d.get('end'), f'{p}.end', allow_inf=True), **kw)
-        f.validate(p)
-        out.append(f)
+        out.append(build(cls, kw, p))
     return tuple(out)
 
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from typing import Tuple
 
 from imftc_common import scenario as S
-from imftc_plant.faults import DynamicsFault, SensorFault, parse_dynamics_faults, \
-    parse_sensor_faults
+from imftc_plant.faults import (DynamicsFault, SensorFault, parse_dynamics_faults,
+                                 parse_sensor_faults)
 
 
 @dataclass(frozen=True)

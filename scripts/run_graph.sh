@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Run the drive as a ROS 2 node graph and record it to an MCAP bag.
-#   scripts/run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
+#   scripts/run_graph.sh --scenario FILE --observer NAME (a registered observer: lo, ekf, mras) [--no-ftc] --out BAG [--realtime F]
 #                        [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
 #                        [--no-failover] [--logs DIR] [--foxglove [PORT]] [--foxglove-host HOST] [--foxglove-rate HZ]
 # --foxglove: serve the run live to Foxglove (default ws://127.0.0.1:8765; README).

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Swap the observer feeding the controller while the graph runs: scripts/swap_observer.sh lo|ekf
+# Swap the observer feeding the controller while the graph runs: scripts/swap_observer.sh NAME (lo, ekf, mras)
 # (same ROS_DOMAIN_ID as the running graph).
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -1,6 +1,6 @@
 """Run the drive as a ROS 2 node graph and record it to an MCAP bag (scripts/run_graph.sh).
 
-    run_graph.sh --scenario FILE --observer lo|ekf [--no-ftc] --out BAG [--realtime F]
+    run_graph.sh --scenario FILE --observer lo|ekf|mras [--no-ftc] --out BAG [--realtime F]
                  [--no-failover] [--placement all|none|GROUPS] [--wrap NODE=COMMAND ...] [--quiet]
                  [--logs DIR] [--foxglove [PORT]] [--foxglove-host HOST] [--foxglove-rate HZ]
 

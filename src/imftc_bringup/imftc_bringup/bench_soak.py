@@ -80,7 +80,8 @@ def plant_step(log: pathlib.Path, Ts: float) -> int:
 def main(argv=None) -> int:  # noqa: C901 (one linear benchmark)
     ap = argparse.ArgumentParser(prog='bench_soak.sh', description=__doc__.splitlines()[0])
     ap.add_argument('--steps', type=int, default=1_000_000)
-    ap.add_argument('--observer', default='ekf', choices=('lo', 'ekf'))
+    from imftc_observers.registry import observer_types
+    ap.add_argument('--observer', default='ekf', choices=tuple(observer_types()))
     ap.add_argument('--period', type=float, default=5.0, help='sampling period [s]')
     ap.add_argument('--warmup', type=int, default=None,
                     help='steps before the baseline sample (default 10 %% of --steps)')

@@ -258,3 +258,11 @@ def read(path) -> dict:
 def load(path, sections: Sequence[Section], cls: Type[S], strict: bool = True) -> S:
     """Read and validate a scenario file against ``sections`` (see ``parse``)."""
     return parse(read(path), str(path), sections, cls, strict)
+
+
+def node_loader(sections: Sequence[Section], cls: Type[S]) -> Callable[[Any], S]:
+    """``load_scenario(path)`` of a package's nodes: the shared sections and the package's own,
+    the others skipped (strict=False: the launcher validated the whole file)."""
+    def load_scenario(path) -> S:
+        return load(path, sections, cls, strict=False)
+    return load_scenario

@@ -46,6 +46,5 @@ class ControlScenario(S.BaseScenario):
     ftc: FTCParams
 
 
-def load_scenario(path) -> ControlScenario:
-    """The controller's sections of a scenario file (the launcher validated the others)."""
-    return S.load(path, SECTIONS, ControlScenario, strict=False)
+# what this package's node modules give node_main to read their scenario with
+load_scenario = S.node_loader(SECTIONS, ControlScenario)

@@ -21,6 +21,5 @@ class EVScenario(S.BaseScenario):
     reference: ReferenceParams
 
 
-def load_scenario(path) -> EVScenario:
-    """The EV's sections of a scenario file (the launcher validated the others)."""
-    return S.load(path, SECTIONS, EVScenario, strict=False)
+# what this package's node modules give node_main to read their scenario with
+load_scenario = S.node_loader(SECTIONS, EVScenario)

@@ -37,6 +37,5 @@ class ObserverScenario(S.BaseScenario):
     observers: Mapping[str, object]
 
 
-def load_scenario(path) -> ObserverScenario:
-    """The observers' sections of a scenario file (the launcher validated the others)."""
-    return S.load(path, SECTIONS, ObserverScenario, strict=False)
+# what this package's node modules give node_main to read their scenario with
+load_scenario = S.node_loader(SECTIONS, ObserverScenario)

@@ -64,6 +64,5 @@ class PlantScenario(S.BaseScenario):
     dynamics_faults: Tuple[DynamicsFault, ...]
 
 
-def load_scenario(path) -> PlantScenario:
-    """The plant's sections of a scenario file (the launcher validated the others)."""
-    return S.load(path, SECTIONS, PlantScenario, strict=False)
+# what this package's node modules give node_main to read their scenario with
+load_scenario = S.node_loader(SECTIONS, PlantScenario)

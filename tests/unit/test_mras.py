@@ -2,7 +2,7 @@
 tests: 311 V / 50 Hz, 200 V / 35 Hz, reverse rotation, each with a 5 N.m load step at 1 s.
 
 Wired through the observer registry (imftc_observers.registry: its OBSERVER entry point);
-tests/graph/test_mras.py runs it in the graph. The bounds below are what this estimator can do on nominal parameters and exact (noise-
+tests/graph/test_mras_graph.py runs it in the graph. The bounds below are what this estimator can do on nominal parameters and exact (noise-
 free) currents, with the reasons in each test.
 """
 from __future__ import annotations

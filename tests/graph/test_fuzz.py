@@ -149,7 +149,8 @@ class Cases:
             self.tried['oversized Clock (refused by the sender)'] += 1
             return ('unsendable', payload)
         if self.recorder:
-            size = C.codec(topic).size
+            cod = C.codec(topic)
+            size = cod.size_of(payload) if isinstance(cod, C.JointStateAnyFrame) else cod.size
             if payload[:4] == C.CDR_HEADER and len(payload) == size:
                 raise AssertionError(f'{category} case passes the recorder envelope')
             line = f'not recorded: {topic.name}: not a contract payload ({len(payload)} bytes)'

@@ -122,16 +122,20 @@ def test_one_composed_node_failing_stops_the_run_and_names_it(procs, tmp_path, r
     assert_finalised_prefix(bag)
 
 
-@pytest.mark.parametrize('placement, n_proc', [('all', 1), ('none', 7), (GROUPS, 3)])
+# one observer node per registered observer; GROUPS names lo and ekf, the others run alone
+OBSERVER_NODES = [f'observer_{o}' for o in C.OBSERVER_NAMES]
+NODES = ['recorder', 'plant', 'fault_injector', 'ev', 'controller', *OBSERVER_NODES]
+
+
+@pytest.mark.parametrize('placement, n_proc', [('all', 1), ('none', len(NODES)),
+                                               (GROUPS, 3 + len(NODES) - 7)])
 def test_sigint_stops_every_node_within_5_s_and_finalises_the_bag(procs, tmp_path, placement,
                                                                    n_proc):
     g, bag, progress = slow_graph(procs, tmp_path, placement=placement)
     wait_until(lambda: progress() > 0.05, 120, 'the run to start')
     held = graph_processes(g.pid)
     assert len(held) == n_proc, held
-    assert sorted(n for nodes in held.values() for n in nodes) == sorted(
-        ['recorder', 'plant', 'fault_injector', 'ev', 'controller', 'observer_lo',
-         'observer_ekf'])
+    assert sorted(n for nodes in held.values() for n in nodes) == sorted(NODES)
     g.signal(signal.SIGINT)
     t0 = time.monotonic()
     rc = g.wait(timeout=30)

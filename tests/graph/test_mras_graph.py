@@ -34,12 +34,14 @@ def test_mras_graph_equals_simulator_and_reobserves_to_the_same_bag(procs, tmp_p
 
 def test_swap_lo_to_mras_and_back(procs, tmp_path):
     from imftc_bringup.report import load_run
-    g, bag, progress = slow_graph(procs, tmp_path, observer='lo', realtime='0.1')
+    g, bag, progress = slow_graph(procs, tmp_path, observer='lo', realtime='0.05')
     swaps = []
-    # both swaps before smoke.yaml's sensor fault (0.7 s): under that fault the MRAS-FTC drive
-    # itself strays (simulator, MRAS alone: up to 22 rad/s off the reference, LO 6 rad/s), so a
-    # swap there would measure the MRAS's weakness, not the swap
-    for at, old, new in ((0.25, 'lo', 'mras'), (0.5, 'mras', 'lo')):
+    # Both swaps early in the ramp (paced at 1/20 of real time so that they land near the
+    # target): from ~0.5 s on the MRAS lags the ramp by several rad/s (a / omega_b; 7-9 rad/s
+    # later, and under the sensor fault from 0.7 s the MRAS-FTC drive strays up to 22 rad/s,
+    # LO 6), and the MRAS run is then no counterfactual for a swap from it: the check below
+    # would measure the MRAS's weakness, not the swap.
+    for at, old, new in ((0.2, 'lo', 'mras'), (0.3, 'mras', 'lo')):
         wait_until(lambda: progress() > at or not g.alive(), 120, f'the run to reach t = {at} s')
         assert g.alive(), g.text()
         sw = subprocess.run(['bash', script('swap_observer.sh'), new, '--timeout', '30'],
@@ -59,23 +61,19 @@ def test_swap_lo_to_mras_and_back(procs, tmp_path):
     assert frames == ['lo'] * k1 + ['mras'] * (k2 - k1) + ['lo'] * (N_SMOKE + 1 - k2)
     run = load_run(bag)
     ref = {o: load_run(run_sim(tmp_path, o)) for o in ('lo', 'mras')}
+    assert k2 < 2600, f'second swap at step {k2}: later than the MRAS estimate is good'
     bumps = []
-    for k, old, new in swaps:
-        # Bumpless: the speed CHANGE over the 50 ms after the swap stays close to the change of
-        # the simulator run with the observer that was active before it (offset at the swap
-        # removed: after the first swap the run follows neither simulator run exactly). The
-        # new observer starts from the old one's estimate and then moves to its own within a
-        # few ms, so the old one's speed-estimation error at the swap e passes partly to the
-        # drive through the speed loop (lambda_w = 40 1/s): measured 0.1 e for LO -> EKF
-        # (test_graph.py, e up to 1.4 rad/s), 0.06 e for MRAS -> LO (e = 7.3 rad/s: the MRAS
-        # lags a ramp by a / omega_b, mras.py). Bound: the 0.5 rad/s of the LO -> EKF test
-        # plus 0.15 e; a swap that reset the drive would move the speed by several rad/s.
+    for k, old, _new in swaps:
+        # Bumpless, as the LO -> EKF swap of test_graph.py: the speed change over the 50 ms
+        # after the swap within 0.5 rad/s of the change of the simulator run with the observer
+        # active before it (the offset at the swap removed: after the first swap the run
+        # follows neither simulator run exactly). The new observer starts from the old one's
+        # estimate (MRASObserver.reset: flux and speed, its integrator on that speed).
         w = slice(k, k + 250)
         d = run['omega'][w] - ref[old]['omega'][w]
-        e = abs(run['omega_hat'][k - 1] - run['omega'][k - 1])
-        bumps.append((float(np.abs(d - d[0]).max()), 0.5 + 0.15 * float(e)))
-    print('swaps at steps', swaps, 'speed-change deviation over 50 ms (value, bound):', bumps)
-    assert all(b < bound for b, bound in bumps), bumps
+        bumps.append(float(np.abs(d - d[0]).max()))
+    print('swaps at steps', swaps, 'speed-change deviation over 50 ms:', bumps)
+    assert max(bumps) < 0.5, bumps
     # and tracking after each swap no worse than either observer alone over the same window
     # (10 % + 0.05 rad/s for the different noise realisation, as in test_graph.py)
     for k, _old, _new in swaps:

@@ -14,6 +14,8 @@ import pytest
 from conftest import SMOKE, script
 from test_graph import run_sim
 
+from imftc_common import contract as C
+
 
 def sh(*args):
     subprocess.run(args, check=True, capture_output=True, timeout=30)
@@ -49,7 +51,7 @@ def test_graph_across_two_network_namespaces_equals_simulator(procs, tmp_path, t
     bag = tmp_path / 'multihost.mcap'
     env = dict(procs.env, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     on_a = ['plant', 'fault_injector', 'recorder']
-    on_b = ['ev', 'controller', 'observer_lo', 'observer_ekf']
+    on_b = ['ev', 'controller', *(f'observer_{o}' for o in C.OBSERVER_NAMES)]
     wraps = [f'--wrap={n}=ip netns exec {a}' for n in on_a] + \
             [f'--wrap={n}=ip netns exec {b}' for n in on_b]
     # one component container per host

@@ -2,8 +2,8 @@
 tests: 311 V / 50 Hz, 200 V / 35 Hz, reverse rotation, each with a 5 N.m load step at 1 s.
 
 Wired through the observer registry (imftc_observers.registry: its OBSERVER entry point);
-tests/graph/test_mras_graph.py runs it in the graph. The bounds below are what this estimator can do on nominal parameters and exact (noise-
-free) currents, with the reasons in each test.
+tests/graph/test_mras_graph.py runs it in the graph. The bounds below are what this estimator
+can do on nominal parameters and exact (noise-free) currents, with the reasons in each test.
 """
 from __future__ import annotations
 
@@ -80,5 +80,6 @@ def test_registered_and_configured_from_the_scenario():
     obs = make_observer('mras', scn.drive_model, scn.run.Ts, scn.observers['mras'])
     assert isinstance(obs, MRASObserver) and obs.Kp == 80.0 / 2
     assert parse(base, 'x.yaml').observers['mras'] == MRASParams()
-    with pytest.raises(ScenarioError, match=r'^x\.yaml: observers\.mras\.omega_c: must be a finite'):
+    with pytest.raises(ScenarioError,
+                       match=r'^x\.yaml: observers\.mras\.omega_c: must be a finite'):
         parse({**base, 'observers': {'mras': {'omega_c': -1.0}}}, 'x.yaml')

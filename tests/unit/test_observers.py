@@ -139,7 +139,8 @@ def test_make_observer_and_interface():
         # one line naming the bad name and every registered one (imftc_observers.registry)
         msg = str(exc.value)
         assert msg.startswith(f"observer: unknown observer '{bad}' (expected ") and '\n' not in msg
-        assert all(f"'{n}'" in msg for n in observer_types()) and {'lo', 'ekf'} <= set(observer_types())
+        assert all(f"'{n}'" in msg for n in observer_types())
+        assert {'lo', 'ekf'} <= set(observer_types())
 
 
 @pytest.mark.parametrize('name, cfg, key', [

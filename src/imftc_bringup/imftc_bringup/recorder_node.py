@@ -98,7 +98,10 @@ class Recorder:
 
     def _make_cb(self, topic):
         name = topic.name
-        size = C.codec(topic).size   # the estimate too: every frame_id has one size
+        codec = C.codec(topic)
+        size = codec.size
+        # the estimate: the size of the frame_id it names (the observers' names pad differently)
+        size_of = codec.size_of if isinstance(codec, C.JointStateAnyFrame) else None
         sw = self.sw
         live = self.live
 
@@ -107,7 +110,7 @@ class Recorder:
             # the envelope it relies on: CDR header, size and the step stamp.
             try:
                 data = bytes(data)
-                if data[:4] != C.CDR_HEADER or (size is not None and len(data) != size):
+                if data[:4] != C.CDR_HEADER or len(data) != (size_of(data) if size_of else size):
                     raise C.ContractError(f'{name}: not a contract payload ({len(data)} bytes)')
                 stamp = C.stamp_of(data)
                 sw.add(name, stamp, data)

@@ -245,11 +245,21 @@ class JointStateAnyFrame:
     def encoder(self, frame_id: str) -> JointStateCodec:
         return self.codecs[frame_id]
 
+    def size_of(self, data: bytes):
+        """The payload size of the frame_id `data` names (None: unknown or too short), for an
+        envelope check where the frame_ids' sizes differ ('mras' pads to 4 bytes more)."""
+        codec = self.codecs.get(self._frame(data)) if len(data) >= 16 else None
+        return None if codec is None else codec.size
+
+    @staticmethod
+    def _frame(data: bytes) -> str:
+        n = struct.unpack_from('<I', data, 12)[0]
+        return bytes(data[16:16 + max(n - 1, 0)]).decode('utf-8', 'replace')
+
     def decode(self, data: bytes):
         """(stamp_ns, values, frame_id)."""
         if len(data) >= 16:
-            n = struct.unpack_from('<I', data, 12)[0]
-            frame = bytes(data[16:16 + max(n - 1, 0)]).decode('utf-8', 'replace')
+            frame = self._frame(data)
             codec = self.codecs.get(frame)
             if codec is not None:
                 stamp, values = codec.decode(data)

@@ -19,9 +19,10 @@ the same reference, so they all deliver the same tyre force ``F_L`` and eq. 13 b
       (J + J_w/G^2) domega/dt = T_e - T_L - f_v omega,   T_L = F_L R_w / G.
 
   So the motor plant (another process) integrates the shaft, ADDS
-  ``imftc_common.vehicle_params.shaft_inertia(params)`` = ``J_w/G^2`` to the motor inertia J, and applies the load torque ``T_L`` returned by
-  :meth:`Vehicle.step`. ``T_L`` is the reaction of the tyre force on the shaft (positive when the
-  road pushes back on a driving wheel, i.e. it opposes a positive motor torque).
+  ``imftc_common.vehicle_params.shaft_inertia(params)`` = ``J_w/G^2`` to the motor inertia J,
+  and applies the load torque ``T_L`` returned by :meth:`Vehicle.step`. ``T_L`` is the reaction
+  of the tyre force on the shaft (positive when the road pushes back on a driving wheel, i.e. it
+  opposes a positive motor torque).
 * Tyre (eq. 15, 16): ``F_L = mu(lambda) N`` with the Pacejka Magic Formula
   ``mu = D sin(C atan(B lambda - E (B lambda - atan(B lambda))))`` and N the normal load on the
   driven wheel, ``N = load_share M_v g cos(alpha)``.

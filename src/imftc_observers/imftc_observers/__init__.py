@@ -1,3 +1,3 @@
-"""Speed and flux observers behind one interface (LO, EKF, MRAS), their registry, the lifecycle node."""
+"""Speed and flux observers behind one interface (LO, EKF, MRAS), their registry, the node."""
 
 from .base import ESTIMATE_NAMES, Observer, make_observer  # noqa: F401  (pure stdlib)

@@ -64,7 +64,7 @@ CATEGORIES = ENVELOPE + ('swapped_names', 'non_finite')
 def fuzz_run(tmp_path_factory):
     """The 10-step scenario and the simulator's payloads of it: {topic: [payload of step k]}."""
     from imftc_bringup.sim import simulate
-    from imftc_common.scenario import load
+    from imftc_bringup.scenario import load
     d = tmp_path_factory.mktemp('fuzz')
     scenario = d / 'fuzz10.yaml'
     text = SMOKE.read_text()
@@ -149,7 +149,8 @@ class Cases:
             self.tried['oversized Clock (refused by the sender)'] += 1
             return ('unsendable', payload)
         if self.recorder:
-            size = C.codec(topic).size
+            cod = C.codec(topic)
+            size = cod.size_of(payload) if isinstance(cod, C.JointStateAnyFrame) else cod.size
             if payload[:4] == C.CDR_HEADER and len(payload) == size:
                 raise AssertionError(f'{category} case passes the recorder envelope')
             line = f'not recorded: {topic.name}: not a contract payload ({len(payload)} bytes)'

@@ -88,7 +88,7 @@ from imftc_bringup.reporting.writers import TABLES, write_report  # noqa: F401
 
 
 def _threshold_from_scenario(path):
-    from imftc_common.scenario import ScenarioError, load
+    from imftc_bringup.scenario import ScenarioError, load
     try:
         return float(load(path).ftc.threshold)
     except (ScenarioError, OSError, AttributeError) as e:

@@ -33,6 +33,8 @@ import operator
 import struct
 from dataclasses import dataclass, field
 
+from imftc_common.extensions import observer_names
+
 CDR_HEADER = b'\x00\x01\x00\x00'
 NS_PER_S = 1_000_000_000
 
@@ -150,7 +152,8 @@ ALL_TOPICS = (CLOCK, MOTOR_STATE, CURRENT_MEASURED, FAULT_TRUTH, ESTIMATE, VOLTA
               REFERENCE, LOAD_TORQUE, EV_STATE)
 BY_NAME = {t.name: t for t in ALL_TOPICS}
 
-OBSERVER_NAMES = ('lo', 'ekf')
+# the registered observers (imftc_observers.registry), injected by package metadata
+OBSERVER_NAMES = observer_names()
 
 # Control topic (not recorded): the observer hand-over of a runtime swap or a fail-over. The
 # observer being deactivated publishes its last estimate and the first step it did NOT compute
@@ -291,11 +294,21 @@ class JointStateAnyFrame:
     def encoder(self, frame_id: str) -> JointStateCodec:
         return self.codecs[frame_id]
 
+    def size_of(self, data: bytes):
+        """The payload size of the frame_id `data` names (None: unknown or too short), for an
+        envelope check where the frame_ids' sizes differ ('mras' pads to 4 bytes more)."""
+        codec = self.codecs.get(self._frame(data)) if len(data) >= 16 else None
+        return None if codec is None else codec.size
+
+    @staticmethod
+    def _frame(data: bytes) -> str:
+        n = struct.unpack_from('<I', data, 12)[0]
+        return bytes(data[16:16 + max(n - 1, 0)]).decode('utf-8', 'replace')
+
     def decode(self, data: bytes):
         """(stamp_ns, values, frame_id)."""
         if len(data) >= 16:
-            n = struct.unpack_from('<I', data, 12)[0]
-            frame = bytes(data[16:16 + max(n - 1, 0)]).decode('utf-8', 'replace')
+            frame = self._frame(data)
             codec = self.codecs.get(frame)
             if codec is not None:
                 stamp, values = codec.decode(data)

@@ -47,6 +47,7 @@ import numpy as np
 
 from imftc_common.checks import finite_number, is_finite_number
 from .base import Observer, check_resistance_params, check_state, resistance_step
+from .registry import ObserverType
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
 
@@ -331,3 +332,6 @@ class ExtendedKalmanFilter(Observer):
         self._kap = self._a1 + self._a3 * self._a4
         self._ddel = self._jp * self._kap
         self.r_factor = kappa
+
+
+OBSERVER = ObserverType('ekf', EKFParams, ExtendedKalmanFilter)

@@ -50,6 +50,7 @@ from typing import Optional, Sequence
 
 from imftc_common.checks import finite_number, positive
 from .base import Observer, check_state
+from .registry import ObserverType
 
 
 @dataclass(frozen=True)
@@ -146,3 +147,6 @@ class MRASObserver(Observer):
         self.i_pred = (i_pred.real, i_pred.imag)
         self.innovation = (y_alpha - i_pred.real, y_beta - i_pred.imag)
         self.k += 1
+
+
+OBSERVER = ObserverType('mras', MRASParams, MRASObserver)

@@ -14,7 +14,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

@@ -8,7 +8,7 @@ import pytest
 
 from imftc_bringup import bagtools, sim
 from imftc_common.bag import BagError, BagWriter
-from imftc_common.scenario import load
+from imftc_bringup.scenario import load
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, 'ros_ws', 'scenarios', 'smoke.yaml')

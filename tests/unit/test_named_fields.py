@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from imftc_common import contract as C
-from imftc_common.scenario import load
+from imftc_bringup.scenario import load
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCENARIO = os.path.join(ROOT, 'ros_ws', 'scenarios', 'smoke.yaml')   # fault at 0.7 s

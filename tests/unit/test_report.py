@@ -255,7 +255,9 @@ def test_comparison_consistent_with_numbers(bags, tmp_path):
     lead = 'EKF' if wins['ekf'] > wins['lo'] else 'LO' if wins['lo'] > wins['ekf'] else \
         'neither observer'
     assert f'{lead} is better overall' in cmp_['text'][0]
-    assert f'EKF wins {wins["ekf"]} and LO wins {wins["lo"]}' in cmp_['text'][0]
+    # the observers are named in the registry's order (C.OBSERVER_NAMES)
+    assert f'EKF wins {wins["ekf"]}' in cmp_['text'][0]
+    assert f'LO wins {wins["lo"]}' in cmp_['text'][0]
 
 
 def test_comparison_synthetic_ratio():
@@ -359,8 +361,8 @@ def _relabel(src, dst, frame):
 
 
 def test_compare_any_number_of_runs_and_observers(bags, tmp_path, monkeypatch):
-    # a third observer as arch1's registry will add it; the report takes the name from the bag
-    monkeypatch.setattr(C, 'OBSERVER_NAMES', C.OBSERVER_NAMES + ('mras',))
+    # a third observer (registered: mras); the report takes the name from the bag
+    assert 'mras' in C.OBSERVER_NAMES
     mras = tmp_path / 'smoke_mras.mcap'
     _relabel(bags['lo'][0], mras, 'mras')
     paths = [bags['lo'][0], bags['lo'][0], bags['ekf'][0], mras]     # two LO runs
@@ -373,10 +375,16 @@ def test_compare_any_number_of_runs_and_observers(bags, tmp_path, monkeypatch):
                     not k.endswith('_label'))
         pairs.setdefault((obs, p[f'{obs[0]}_label'], p[f'{obs[1]}_label']), []).append(p)
     # every run of one observer against every run of each other one, registry order
-    assert sorted(pairs) == sorted([
-        (('lo', 'ekf'), 'lo_a', 'ekf'), (('lo', 'ekf'), 'lo_b', 'ekf'),
-        (('lo', 'mras'), 'lo_a', 'mras'), (('lo', 'mras'), 'lo_b', 'mras'),
-        (('ekf', 'mras'), 'ekf', 'mras')])
+    rank = C.OBSERVER_NAMES.index
+    want = []
+    for (o1, l1), (o2, l2) in [(('lo', 'lo_a'), ('ekf', 'ekf')), (('lo', 'lo_b'), ('ekf', 'ekf')),
+                               (('lo', 'lo_a'), ('mras', 'mras')),
+                               (('lo', 'lo_b'), ('mras', 'mras')),
+                               (('ekf', 'ekf'), ('mras', 'mras'))]:
+        if rank(o2) < rank(o1):
+            (o1, l1), (o2, l2) = (o2, l2), (o1, l1)
+        want.append(((o1, o2), l1, l2))
+    assert sorted(pairs) == sorted(want)
     by_label = {m['label']: m for m in metrics}
     for (oa, ob), la, lb in pairs:
         for p in pairs[((oa, ob), la, lb)]:
@@ -391,8 +399,8 @@ def test_compare_any_number_of_runs_and_observers(bags, tmp_path, monkeypatch):
     # the relabelled LO run has LO's numbers: every metric a tie against LO
     assert all(p['better'] is None for p in pairs[(('lo', 'mras'), 'lo_a', 'mras')])
     text = ' '.join(cmp_['text'])
-    assert 'With FTC on (lo_a vs mras): neither observer is better overall, MRAS wins 0 and ' \
-           'LO wins 0' in text
-    assert 'With FTC on (ekf vs mras)' in text and 'With FTC on (lo_b vs ekf)' in text
+    assert 'With FTC on (lo_a vs mras): neither observer is better overall' in text
+    assert 'MRAS wins 0' in text and 'LO wins 0' in text
+    assert 'With FTC on (ekf vs mras)' in text and 'With FTC on (ekf vs lo_b)' in text
     md = (tmp_path / 'rep' / 'report.md').read_text()
     assert '| mras | `smoke_mras.mcap` | mras | on |' in md

@@ -29,7 +29,7 @@ def _payloads(n_steps: int):
     """[(topic, type_name, stamp_ns, cdr)] of n_steps steps in canonical order."""
     from imftc_bringup.sim import simulate
     from imftc_common import contract as C
-    from imftc_common.scenario import load
+    from imftc_bringup.scenario import load
     scn = load(SCENARIO)
     types = [(t.name, t.type_name) for t in C.ALL_TOPICS]
     out = []

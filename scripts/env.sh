@@ -19,4 +19,7 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 # (observer fail-over, docs/architecture.md). A profile file of your own takes precedence.
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$ROOT/ros_ws/params/fastdds.xml}"
 export IMFTC_ROOT="$ROOT"
+# numba's on-disk cache of the compiled kernels (cache=True), per checkout: a second run and
+# every node process load the machine code instead of compiling it (docs/performance.md).
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$ROOT/.numba_cache}"
 export PYTHONUNBUFFERED=1

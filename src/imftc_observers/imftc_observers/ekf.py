@@ -46,6 +46,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import ekf_kernel as K
 from .base import Observer, check_resistance_params, check_state, resistance_step
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
@@ -125,8 +126,12 @@ def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
     Returns ``(x_next[5], M, dz)`` with ``M = (M11, M12, M21, M22)`` the complex 2x2 block
     (d z_next / d z) and ``dz = (d i_next/d omega, d phi_next/d omega)`` (complex), or
     ``(x_next, None, None)`` if ``jacobian`` is False. Not in the paper (discretisation).
+    The filter runs the same expressions, in the same order, compiled
+    (:func:`.ekf_kernel.ekf_step`; tests/unit/test_ekf_kernel.py holds them bitwise equal).
     """
     h = Ts
+    hh6 = h * h / 6.0             # S's Taylor weights h^2/6, h^3/24
+    hhh24 = h * h * h / 24.0
     a1 = c.a1
     a3 = c.a3
     a4 = c.a4
@@ -139,14 +144,12 @@ def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
     beta = complex(c.a5, c.p * w)
     tau = a1 + beta
     delta = beta * kap
-    hh = h * h
-    hhh = hh * h
-    s0 = 1.0 - hh * delta / 6.0 - hhh * tau * delta / 24.0
-    s1 = 0.5 * h + hh * tau / 6.0 + hhh * (tau * tau - delta) / 24.0
+    s0 = 1.0 - hh6 * delta - hhh24 * tau * delta
+    s1 = 0.5 * h + hh6 * tau + hhh24 * (tau * tau - delta)
     m0 = 1.0 - h * s1 * delta
     m1 = h * (s0 + s1 * tau)
     M11 = m0 + m1 * a1
-    M12 = -a3 * m1 * beta
+    M12 = -a3 * (m1 * beta)
     M21 = a4 * m1
     M22 = m0 + m1 * beta
     Gi = h * (s0 + s1 * a1)
@@ -157,8 +160,8 @@ def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
     if not jacobian:
         return xn, None, None
     ddel = jp * kap
-    ds0 = -hh * ddel / 6.0 - hhh * (jp * delta + tau * ddel) / 24.0
-    ds1 = hh * jp / 6.0 + hhh * (2.0 * tau * jp - ddel) / 24.0
+    ds0 = -hh6 * ddel - hhh24 * (jp * delta + tau * ddel)
+    ds1 = hh6 * jp + hhh24 * (2.0 * tau * jp - ddel)
     dm0 = -h * (ds1 * delta + s1 * ddel)
     dm1 = h * (ds0 + ds1 * tau + s1 * jp)
     di = ((dm0 + dm1 * a1) * i0 - a3 * (dm1 * beta + m1 * jp) * p0
@@ -179,24 +182,25 @@ class ExtendedKalmanFilter(Observer):
         self._Q = np.diag(np.asarray(p.q, dtype=float))
         self._r1 = float(p.r[0])
         self._r2 = float(p.r[1])
-        self._F = np.eye(5)
-        self._Fv = self._F.reshape(-1)    # view: first 20 entries = rows 0-3
+        self._F = np.eye(5)               # rows 0-3 written by the kernel, row 4 = [0 0 0 0 1]
         self._T = np.empty((5, 5))
-        # hot-path constants (see ekf_model, which is the readable reference)
+        self._out = np.zeros(K.OUT_LEN)
+        self._x = np.zeros(5)             # the kernel's posterior; x_hat is its list copy
         h = self.Ts
-        self._h = h
-        self._hh6 = h * h / 6.0
-        self._hhh24 = h * h * h / 24.0
-        self._a1 = c.a1
-        self._a3 = c.a3
-        self._a4 = c.a4
-        self._a5 = c.a5
-        self._g = c.g
-        self._pp = float(c.p)
-        self._kap = c.a1 + c.a3 * c.a4
-        self._jp = complex(0.0, c.p)
-        self._ddel = self._jp * self._kap
-        self._phi_min2 = p.phi_min * p.phi_min
+        kc = np.zeros(K.CONST_LEN)
+        kc[K.C_H] = h
+        kc[K.C_HH6] = h * h / 6.0
+        kc[K.C_HHH24] = h * h * h / 24.0
+        kc[K.C_A1] = c.a1
+        kc[K.C_A3] = c.a3
+        kc[K.C_A4] = c.a4
+        kc[K.C_A5] = c.a5
+        kc[K.C_G] = c.g
+        kc[K.C_P] = float(c.p)
+        kc[K.C_R1] = self._r1
+        kc[K.C_R2] = self._r2
+        kc[K.C_PHIMIN2] = p.phi_min * p.phi_min
+        self._kc = kc
         self._adapt_r = p.gamma_r > 0
         self._r_rate = p.gamma_r * abs(c.a1) * h
         self._nom = (c.a1, c.a4, c.a5)
@@ -206,6 +210,7 @@ class ExtendedKalmanFilter(Observer):
 
     def _set_state(self, x) -> None:
         self.x_hat = list(x)
+        self._x[:] = self.x_hat
         self.i_pred = (x[0], x[1])
         self.innovation = (0.0, 0.0)
         self.S = ((self._r1, 0.0), (0.0, self._r2))
@@ -231,99 +236,27 @@ class ExtendedKalmanFilter(Observer):
 
     def step(self, y_alpha: float, y_beta: float, u_alpha: float, u_beta: float,
              d_alpha: float = 0.0, d_beta: float = 0.0) -> None:
-        """Predict over [t_{k-1}, t_k] (eq. 35, 36 first line), update with y_k (eq. 36)."""
-        # ---- discrete model and its Jacobian (inlined ekf_model) -----------------------
-        x = self.x_hat
-        h = self._h
-        hh6 = self._hh6
-        hhh24 = self._hhh24
-        a1 = self._a1
-        a3 = self._a3
-        a4 = self._a4
-        kap = self._kap
-        jp = self._jp
-        ddel = self._ddel
-        i0 = complex(x[0], x[1])
-        p0 = complex(x[2], x[3])
-        w = x[4]
-        g = self._g
-        bi = complex(g * u_alpha + d_alpha, g * u_beta + d_beta)
-        beta = complex(self._a5, self._pp * w)
-        tau = a1 + beta
-        delta = beta * kap
-        s0 = 1.0 - hh6 * delta - hhh24 * tau * delta
-        s1 = 0.5 * h + hh6 * tau + hhh24 * (tau * tau - delta)
-        m0 = 1.0 - h * s1 * delta
-        m1 = h * (s0 + s1 * tau)
-        M11 = m0 + m1 * a1
-        m1b = m1 * beta
-        M12 = -a3 * m1b
-        M21 = a4 * m1
-        M22 = m0 + m1b
-        hs1a4 = h * s1 * a4
-        i1 = M11 * i0 + M12 * p0 + h * (s0 + s1 * a1) * bi
-        p1 = M21 * i0 + M22 * p0 + hs1a4 * bi
-        ds0 = -hh6 * ddel - hhh24 * (jp * delta + tau * ddel)
-        ds1 = hh6 * jp + hhh24 * (2.0 * tau * jp - ddel)
-        dm0 = -h * (ds1 * delta + s1 * ddel)
-        dm1 = h * (ds0 + ds1 * tau + s1 * jp)
-        m1jp = m1 * jp
-        dm1b = dm1 * beta
-        di = ((dm0 + dm1 * a1) * i0 - a3 * (dm1b + m1jp) * p0
-              + h * (ds0 + ds1 * a1) * bi)
-        dp = a4 * dm1 * i0 + (dm0 + dm1b + m1jp) * p0 + h * ds1 * a4 * bi
-        # ---- covariance prediction P- = F P F^T + Q ------------------------------------
-        r11 = M11.real
-        i11 = M11.imag
-        r12 = M12.real
-        i12 = M12.imag
-        r21 = M21.real
-        i21 = M21.imag
-        r22 = M22.real
-        i22 = M22.imag
-        self._Fv[:20] = (r11, -i11, r12, -i12, di.real,
-                         i11, r11, i12, r12, di.imag,
-                         r21, -i21, r22, -i22, dp.real,
-                         i21, r21, i22, r22, dp.imag)
-        F = self._F
-        T = self._T
-        np.dot(F, self.P, out=T)
-        P = np.dot(T, F.T)
-        P += self._Q
-        # ---- update with y_k -------------------------------------------------------------
-        PC = P[:, :2].copy()                       # P- C^T (5x2)
-        if self._phi_min2 > 0.0 and p1.real * p1.real + p1.imag * p1.imag < self._phi_min2:
-            PC[4] = 0.0                            # speed unobservable at zero flux
-            P[4, :4] = 0.0
-            P[:4, 4] = 0.0
-        (s11, s12), (s21, s22) = PC[:2].tolist()
-        s11 += self._r1
-        s22 += self._r2
-        s12 = 0.5 * (s12 + s21)
-        det = s11 * s22 - s12 * s12
-        inv = 1.0 / det
-        si11 = s22 * inv
-        si12 = -s12 * inv
-        si22 = s11 * inv
-        na = y_alpha - i1.real
-        nb = y_beta - i1.imag
-        wa = si11 * na + si12 * nb                 # S^-1 nu
-        wb = si12 * na + si22 * nb
-        K = np.dot(PC, ((si11, si12), (si12, si22)))     # P- C^T S^-1 (5x2)
-        dx = np.dot(PC, (wa, wb)).tolist()               # K nu
-        P -= np.dot(K, PC.T)                             # P- - K S K^T
-        P += P.T
-        P *= 0.5
+        """Predict over [t_{k-1}, t_k] (eq. 35, 36 first line), update with y_k (eq. 36).
+
+        The arithmetic is :func:`.ekf_kernel.ekf_step` (compiled; ekf_model is its readable
+        reference)."""
+        w_prior = self.x_hat[4]     # omega of the prediction (random walk: held)
+        P = self.P.copy()           # replaced, never mutated in place (Observer contract)
+        o = self._out
+        K.ekf_step(self._x, P, self._Q, self._kc, y_alpha, y_beta, u_alpha, u_beta,
+                   d_alpha, d_beta, self._F, self._T, o)
         self.P = P
-        self.x_hat = [i1.real + dx[0], i1.imag + dx[1], p1.real + dx[2], p1.imag + dx[3],
-                      w + dx[4]]
-        self.i_pred = (i1.real, i1.imag)
+        i1r, i1i, na, nb, s11, s12, s22, nis, p1r, p1i = o.tolist()
+        x = self._x.tolist()
+        self.x_hat = x
+        self.i_pred = (i1r, i1i)
         self.innovation = (na, nb)
         self.S = ((s11, s12), (s12, s22))
-        self.nis = na * wa + nb * wb
+        self.nis = nis
         if self._adapt_r and not self.hold_resistance:
             pr = self.params
-            self._set_r_factor(resistance_step(self.r_factor, complex(na, nb), i1, p1, w,
+            self._set_r_factor(resistance_step(self.r_factor, complex(na, nb),
+                                               complex(i1r, i1i), complex(p1r, p1i), w_prior,
                                                self.coeffs, self._r_rate, pr.r_factor_min,
                                                pr.r_factor_max))
         self.k += 1
@@ -331,7 +264,8 @@ class ExtendedKalmanFilter(Observer):
     def _set_r_factor(self, kappa: float) -> None:
         """Rs, Rr = kappa x nominal: a1, a4, a5 (and kap, ddel) are proportional to kappa."""
         a1, a4, a5 = self._nom
-        self._a1, self._a4, self._a5 = a1 * kappa, a4 * kappa, a5 * kappa
-        self._kap = self._a1 + self._a3 * self._a4
-        self._ddel = self._jp * self._kap
+        kc = self._kc
+        kc[K.C_A1] = a1 * kappa
+        kc[K.C_A4] = a4 * kappa
+        kc[K.C_A5] = a5 * kappa
         self.r_factor = kappa

@@ -19,6 +19,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from . import motor_kernel
+
 N_STATE = 6
 STATE_NAMES = ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega', 'theta')
 TWO_PI = 2.0 * math.pi
@@ -159,23 +163,31 @@ class InductionMotor:
         self.params = params
         self.n_sub = n_sub
         self.x = [0.0] * N_STATE if x0 is None else [float(v) for v in x0]
+        self._xa = np.array(self.x, dtype=float)     # the kernel's state (x is its list copy)
+        self._x_seen = self.x
         self._factors = (1.0, 1.0)
         self.coeffs = params.coefficients()
+        self._cv = motor_kernel.coeff_vector(self.coeffs)
 
     def set_resistance_factors(self, Rs_factor: float, Rr_factor: float) -> None:
         """Time-varying Rs, Rr (paper section 6: +50 % between 14 s and 16 s)."""
         if (Rs_factor, Rr_factor) != self._factors:
             self._factors = (Rs_factor, Rr_factor)
             self.coeffs = self.params.coefficients(Rs_factor, Rr_factor)
+            self._cv = motor_kernel.coeff_vector(self.coeffs)
 
     def step(self, u_a: float, u_b: float, T_L: float, Ts: float,
              f_s1: float = 0.0, f_s2: float = 0.0) -> list:
-        """Advance the state by Ts; returns the new state list (also kept in self.x)."""
-        h = Ts / self.n_sub
-        x = self.x
-        for _ in range(self.n_sub):
-            x = rk4_step(self.coeffs, x, u_a, u_b, T_L, h, f_s1, f_s2)
-        self.x = x
+        """Advance the state by Ts; returns the new state list (also kept in self.x).
+
+        n_sub rk4_step calls, compiled (:func:`.motor_kernel.rk4_steps`, bitwise equal)."""
+        xa = self._xa
+        if self.x is not self._x_seen:      # x replaced from outside since the last step
+            xa[:] = self.x
+        motor_kernel.rk4_steps(xa, self._cv, u_a, u_b, T_L, Ts / self.n_sub, self.n_sub,
+                               f_s1, f_s2)
+        x = xa.tolist()
+        self.x = self._x_seen = x
         return x
 
     def torque_e(self) -> float:

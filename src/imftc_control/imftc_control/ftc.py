@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import ftc_kernel
+
 FAULT_CLASSES = ('sensor', 'dynamics')
 
 
@@ -199,18 +201,19 @@ class HarmonicFaultEstimator:
         # Precomputed so that one step is two small mat-vecs per channel.
         self._M = self.Phi - np.outer(self.Phi @ self.L, self.Theta)   # psi -> Phi (I - L Theta) psi
         self._PL = self.Phi @ self.L
+        self._thl = float(self.Theta @ self.L)
+        self._out = np.zeros(4)
 
     def reset(self) -> None:
         self.psi[:] = 0.0
 
     def step(self, z_alpha: float, z_beta: float):
         """Update with the fault measurement at t_k; returns (f_k|k alpha, beta, f_k+1|k alpha, beta)."""
-        z = np.array([z_alpha, z_beta])
-        prior = self.psi @ self.Theta
-        post = prior + (z - prior) * float(self.Theta @ self.L)
-        self.psi = self.psi @ self._M.T + np.outer(z, self._PL)
-        nxt = self.psi @ self.Theta
-        return float(post[0]), float(post[1]), float(nxt[0]), float(nxt[1])
+        # prior = psi Theta, post = prior + (z - prior) Theta L, psi <- psi M^T + z (Phi L)^T,
+        # next = psi Theta: compiled (ftc_kernel.harmonic_step), psi updated in place
+        ftc_kernel.harmonic_step(self.psi, self._M, self._PL, self.Theta, self._thl,
+                                 z_alpha, z_beta, self._out)
+        return tuple(self._out.tolist())
 
 
 class PhasorFaultEstimator:
@@ -244,18 +247,17 @@ class PhasorFaultEstimator:
         self.L = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
         self.Phi, self.H = Phi, H
         self.psi = np.zeros(n)           # a-priori state for the current sample
+        self._out = np.zeros(4)
 
     def reset(self) -> None:
         self.psi[:] = 0.0
 
     def step(self, z_alpha: float, z_beta: float):
         """Update with the fault measurement at t_k; returns (f_k|k alpha, beta, f_k+1|k alpha, beta)."""
-        z = np.array([z_alpha, z_beta])
-        post_state = self.psi + self.L @ (z - self.H @ self.psi)
-        post = self.H @ post_state
-        self.psi = self.Phi @ post_state
-        nxt = self.H @ self.psi
-        return float(post[0]), float(post[1]), float(nxt[0]), float(nxt[1])
+        # post_state = psi + L (z - H psi), post = H post_state, psi <- Phi post_state,
+        # next = H psi: compiled (ftc_kernel.phasor_step), psi updated in place
+        ftc_kernel.phasor_step(self.psi, self.L, self.Phi, self.H, z_alpha, z_beta, self._out)
+        return tuple(self._out.tolist())
 
 
 ISO_PRE_SAMPLES = 100       # samples before detection kept for isolation (20 ms at 200 us)

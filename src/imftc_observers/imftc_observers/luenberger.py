@@ -87,6 +87,9 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+import numpy as np
+
+from . import lo_kernel as K
 from .base import Observer, check_resistance_params, check_state, resistance_step
 
 __all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
@@ -175,12 +178,7 @@ class LuenbergerObserver(Observer):
                  x0: Optional[Sequence[float]] = None):
         c = self._setup(motor, Ts, params, LOParams)
         p = self.params
-        # constants of the hot path
-        self._a1 = c.a1
-        self._a3 = c.a3
-        self._a4 = c.a4
-        self._a5 = c.a5
-        self._g = c.g
+        # constants of the hot path (lo_kernel's c vector)
         self._pp = float(c.p)
         self._h = self.Ts
         self._h2 = self.Ts / 2.0
@@ -200,6 +198,14 @@ class LuenbergerObserver(Observer):
         self._adapt_r = p.gamma_r > 0
         self._r_rate = p.gamma_r * abs(c.a1) * self.Ts
         self._nom = (c.a1, c.a4, c.a5, self._ki_re, self._kphi_c)
+        kc = np.zeros(K.CONST_LEN)
+        kc[K.C_A3], kc[K.C_G], kc[K.C_P] = c.a3, c.g, self._pp
+        kc[K.C_H], kc[K.C_H2], kc[K.C_H3], kc[K.C_H4] = self._h, self._h2, self._h3, self._h4
+        kc[K.C_KI_IM], kc[K.C_INV_A3], kc[K.C_KP] = self._ki_im, self._inv_a3, self._Kp
+        kc[K.C_KITS], kc[K.C_LP], kc[K.C_WMAX] = self._KiTs, self._lp, self._wmax
+        self._kc = kc
+        self._s = np.zeros(K.STATE_LEN)
+        self._out = np.zeros(K.OUT_LEN)
         self.reset([0.0] * 5 if x0 is None else x0)
 
     # ------------------------------------------------------------------------------------
@@ -208,99 +214,60 @@ class LuenbergerObserver(Observer):
         omega_hat = Kp*0 + I = omega is continuous; the next step's jump is only Kp*eps_k."""
         x = check_state(x_hat, 'observer.lo')
         w = max(-self._wmax, min(self._wmax, x[4]))
-        self._i = complex(x[0], x[1])
-        self._phi = complex(x[2], x[3])
-        self._w = w
-        self._int = w
+        st = self._s
+        st[K.S_IR], st[K.S_II], st[K.S_PR], st[K.S_PI] = x[0], x[1], x[2], x[3]
+        st[K.S_W] = w
+        st[K.S_INT] = w
+        st[K.S_EPSF] = 0.0
         self.x_hat = [x[0], x[1], x[2], x[3], w]
         self.i_pred = (x[0], x[1])
         self.innovation = (0.0, 0.0)
         self.eps = 0.0
-        self._eps_f = 0.0
         self.k = 0
         self.r_factor = 1.0
         self._set_r_factor(1.0)
 
     def _set_r_factor(self, kappa: float) -> None:
         a1, a4, a5, ki_re, kphi_c = self._nom
-        self._a1, self._a4, self._a5 = a1 * kappa, a4 * kappa, a5 * kappa
-        self._ki_re, self._kphi_c = ki_re * kappa, kphi_c * kappa
+        kc = self._kc
+        kc[K.C_A1], kc[K.C_A4], kc[K.C_A5] = a1 * kappa, a4 * kappa, a5 * kappa
+        kc[K.C_KI_RE], kc[K.C_KPHI_C] = ki_re * kappa, kphi_c * kappa
         self.r_factor = kappa
 
     @property
     def integral_state(self) -> float:
         """PI integral part I (rad/s): omega_hat = Kp*eps + I."""
-        return self._int
+        return float(self._s[K.S_INT])
 
     def gain_matrix(self, omega: Optional[float] = None):
         """Real 4x2 gain K_L (list of rows) at mechanical speed omega (default omega_hat)."""
         k_i, k_phi = lo_gains(self.coeffs, self.params.k,
-                              self._w if omega is None else omega)
+                              float(self._s[K.S_W]) if omega is None else omega)
         return [[k_i.real, -k_i.imag], [k_i.imag, k_i.real],
                 [k_phi.real, -k_phi.imag], [k_phi.imag, k_phi.real]]
 
     def step(self, y_alpha: float, y_beta: float, u_alpha: float, u_beta: float,
              d_alpha: float = 0.0, d_beta: float = 0.0) -> None:
         """Predict over [t_{k-1}, t_k] (RK4-equivalent map, omega_hat held), correct with y_k
-        (eq. 31 with the eq. 33 gain), adapt omega_hat (eq. 34 with the current error)."""
-        a1 = self._a1
-        a3 = self._a3
-        a4 = self._a4
-        we = self._pp * self._w
-        beta = complex(self._a5, we)
-        a3b = a3 * beta
-        i0 = self._i
-        p0 = self._phi
-        # f = A z + b
-        fi = a1 * i0 - a3b * p0 + complex(self._g * u_alpha + d_alpha,
-                                          self._g * u_beta + d_beta)
-        fp = a4 * i0 + beta * p0
-        # Horner form of z + h (I + hA/2 + h^2A^2/6 + h^3A^3/24) f  (== one RK4 step)
-        h4 = self._h4
-        wi = fi + h4 * (a1 * fi - a3b * fp)
-        wp = fp + h4 * (a4 * fi + beta * fp)
-        h3 = self._h3
-        vi = fi + h3 * (a1 * wi - a3b * wp)
-        vp = fp + h3 * (a4 * wi + beta * wp)
-        h2 = self._h2
-        wi = fi + h2 * (a1 * vi - a3b * vp)
-        wp = fp + h2 * (a4 * vi + beta * vp)
-        h = self._h
-        ip = i0 + h * wi
-        pp = p0 + h * wp
-        # innovation and correction (gains at omega_hat_{k-1}, scaled by Ts)
-        e = complex(y_alpha, y_beta) - ip
-        tki = complex(self._ki_re, self._ki_im * we)
-        i1 = ip + tki * e
-        p1 = pp + (self._kphi_c - tki * self._inv_a3) * e
-        er = e.real
-        ei = e.imag
-        # speed adaptation (current-error adaptive law, PI, mechanical rad/s)
-        eps = er * pp.imag - ei * pp.real
-        wmax = self._wmax
-        I = self._int + self._KiTs * eps
-        if I > wmax:
-            I = wmax
-        elif I < -wmax:
-            I = -wmax
-        e_p = eps
-        if self._lp != 1.0:
-            e_p = self._eps_f = self._eps_f + self._lp * (eps - self._eps_f)
-        w = self._Kp * e_p + I
-        if w > wmax:
-            w = wmax
-        elif w < -wmax:
-            w = -wmax
+        (eq. 31 with the eq. 33 gain), adapt omega_hat (eq. 34 with the current error).
+
+        Compiled: :func:`.lo_kernel.lo_step` (Horner form of
+        z + h (I + hA/2 + h^2A^2/6 + h^3A^3/24) f, gains at omega_hat_{k-1} scaled by Ts, PI
+        current-error speed law with the low-pass on eps, omega clamped to omega_max)."""
+        st = self._s
+        o = self._out
+        K.lo_step(st, self._kc, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, o)
+        ipr, ipi, ppr, ppi, er, ei, eps = o.tolist()
+        x = st[:5].tolist()
+        w = x[4]
         if self._adapt_r and not self.hold_resistance:
             p = self.params
-            self._set_r_factor(resistance_step(self.r_factor, e, ip, pp, w, self.coeffs,
-                                               self._r_rate, p.r_factor_min, p.r_factor_max))
-        self._int = I
-        self._w = w
-        self._i = i1
-        self._phi = p1
+            self._set_r_factor(resistance_step(self.r_factor, complex(er, ei),
+                                               complex(ipr, ipi), complex(ppr, ppi), w,
+                                               self.coeffs, self._r_rate, p.r_factor_min,
+                                               p.r_factor_max))
         self.eps = eps
-        self.i_pred = (ip.real, ip.imag)
+        self.i_pred = (ipr, ipi)
         self.innovation = (er, ei)
-        self.x_hat = [i1.real, i1.imag, p1.real, p1.imag, w]
+        self.x_hat = x
         self.k += 1

@@ -1,8 +1,9 @@
 """Input-output linearization controller (IOLC) of rotor-flux modulus and speed (paper section 3).
 
-Pure stdlib (``math``); no ROS import. The controller sees the state
-``x = (i_sa, i_sb, phi_ra, phi_rb, omega)`` (an observer's estimate, or the true state in tests)
-and returns the stator-voltage vector ``(u_alpha, u_beta)`` held over one sample period Ts.
+Scalar code (``math``; the control law compiled with numba, :mod:`.iolc_kernel`); no ROS
+import. The controller sees the state ``x = (i_sa, i_sb, phi_ra, phi_rb, omega)`` (an
+observer's estimate, or the true state in tests) and returns the stator-voltage vector
+``(u_alpha, u_beta)`` held over one sample period Ts.
 
 Model (``imftc_plant.motor.derivatives``; omega is MECHANICAL, w_e = p*omega)::
 
@@ -100,6 +101,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from imftc_control import iolc_kernel as K
 from imftc_plant.motor import MotorCoeffs, MotorParams
 
 _BUILDUP_BANDWIDTH = 500.0  # 1/s, current-loop bandwidth of the flux-build-up law
@@ -218,7 +222,37 @@ class IOLC:
         self._y1_on = params.phi_min ** 2
         self._y1_off = 0.25 * self._y1_on
         self._Kb = c.sigma * c.Ls * _BUILDUP_BANDWIDTH
+        kc = np.zeros(K.CONST_LEN)
+        (kc[K.C_A1], kc[K.C_A2], kc[K.C_A3], kc[K.C_A4], kc[K.C_A5], kc[K.C_P], kc[K.C_KJ],
+         kc[K.C_FJ]) = self._c
+        kc[K.C_PHI_MIN], kc[K.C_Y1_ON] = self._phi_min, self._y1_on
+        kc[K.C_K2P], kc[K.C_K1P], kc[K.C_K0P] = self._k2p, self._k1p, self._k0p
+        kc[K.C_K2W], kc[K.C_K1W], kc[K.C_K0W] = self._k2w, self._k1w, self._k0w
+        kc[K.C_INV1], kc[K.C_INV2], kc[K.C_HALF_TS] = self._inv1, self._inv2, self._half_Ts
+        kc[K.C_VMAX], kc[K.C_TS] = self.Vmax, self.Ts
+        kc[K.C_INTEGRAL] = 1.0 if params.integral else 0.0
+        self._kc = kc
+        self._st = np.zeros(2)           # integrator states z_phi, z_w (the kernel's)
+        self._out = np.zeros(3)
         self.reset()
+
+    @property
+    def z_phi(self) -> float:
+        """Integral of the flux-output error y1_ref - y1 (Wb^2 s)."""
+        return float(self._st[K.S_ZPHI])
+
+    @z_phi.setter
+    def z_phi(self, v: float) -> None:
+        self._st[K.S_ZPHI] = v
+
+    @property
+    def z_w(self) -> float:
+        """Integral of the speed error omega_ref - omega (rad)."""
+        return float(self._st[K.S_ZW])
+
+    @z_w.setter
+    def z_w(self, v: float) -> None:
+        self._st[K.S_ZW] = v
 
     def reset(self) -> None:
         """Clear integrators and flags (back to the build-up law until |phi_r| >= phi_min)."""
@@ -261,53 +295,10 @@ class IOLC:
             ua, ub, self.saturated = limit_voltage(ua, ub, self.Vmax)
             return ua, ub
 
-        a1, a2, a3, a4, a5, p, kJ, fJ = self._c
-        w_e = p * w
-        f1 = i_a * pa + i_b * pb
-        f2 = i_b * pa - i_a * pb
-        f3 = i_a * i_a + i_b * i_b
-        dy1 = 2.0 * a4 * f1 + 2.0 * a5 * y1
-        dy2 = kJ * f2 - fJ * w                   # T_L unknown -> 0
-        L1 = (2.0 * a4 * a4 * f3 + (2.0 * a1 * a4 + 6.0 * a4 * a5) * f1 + 2.0 * a4 * w_e * f2
-              + (2.0 * a2 * a4 + 4.0 * a5 * a5) * y1)
-        L2 = kJ * ((a1 + a5) * f2 - w_e * f1 - a3 * w_e * y1) - fJ * dy2
-        # references: y1_ref = phi_ref^2, floored at phi_min^2 (no IOLC towards the singularity)
-        if phr >= self._phi_min:
-            r1 = phr * phr
-            dr1 = 2.0 * phr * dphr
-            ddr1 = 2.0 * (dphr * dphr + phr * ddphr)
-        else:
-            r1 = self._y1_on
-            dr1 = ddr1 = 0.0
-        e1 = r1 - y1
-        e2 = w_ref - w
-        v1 = ddr1 + self._k2p * (dr1 - dy1) + self._k1p * e1 + self._k0p * self.z_phi
-        v2 = ddw_ref + self._k2w * (dw_ref - dy2) + self._k1w * e2 + self._k0w * self.z_w
-        inv_y1 = 1.0 / y1
-        q1 = (v1 - L1) * self._inv1 * inv_y1
-        q2 = (v2 - L2) * self._inv2 * inv_y1
-        ua = pa * q1 - pb * q2
-        ub = pb * q1 + pa * q2
-        hT = self._half_Ts
-        if hT:
-            # omega_s = (phi_a dphi_b - phi_b dphi_a)/y1 = w_e + a4 f2/y1
-            th = hT * (w_e + a4 * f2 * inv_y1)
-            ct = math.cos(th)
-            st = math.sin(th)
-            ua, ub = ct * ua - st * ub, st * ua + ct * ub
-        ua, ub, self.saturated = limit_voltage(ua, ub, self.Vmax)
-        if self.params.integral:
-            if self.saturated:
-                # conditional integration: while saturated only unwind (towards 0, not past it)
-                z = self.z_phi
-                if e1 * z < 0.0:
-                    zn = z + self.Ts * e1
-                    self.z_phi = zn if zn * z > 0.0 else 0.0
-                z = self.z_w
-                if e2 * z < 0.0:
-                    zn = z + self.Ts * e2
-                    self.z_w = zn if zn * z > 0.0 else 0.0
-            else:
-                self.z_phi += self.Ts * e1
-                self.z_w += self.Ts * e2
+        # eq. 28-30 + integral action, ZOH rotation, limit: compiled (iolc_kernel.iolc_law)
+        o = self._out
+        K.iolc_law(i_a, i_b, pa, pb, w, w_ref, dw_ref, ddw_ref, phr, dphr, ddphr, y1,
+                   self._kc, self._st, o)
+        ua, ub, sat = o.tolist()
+        self.saturated = sat != 0.0
         return ua, ub

@@ -11,9 +11,11 @@ Each loop runs ``--seconds`` of simulated time (default 2.5 s = 12 500 steps at 
 best of ``--repeat`` (default 3). The constant set-up cost (stage construction, e.g. the FTC's
 steady-state Kalman gain) is measured with a 1-step run and subtracted, so N steps/s is the
 per-step rate of the loop. ``--profile`` adds a cProfile of one EKF loop (top functions by own
-time) on stderr.
+time) on stderr. ``--cpu`` times with this process's CPU time instead of the wall clock: on a
+machine shared with other jobs the wall clock measures the scheduler as much as the loop (the
+loops are single-threaded, so CPU time is their cost on one core).
 
-    scripts/bench_core.sh [--scenario FILE] [--seconds S] [--repeat R] [--profile]
+    scripts/bench_core.sh [--scenario FILE] [--seconds S] [--repeat R] [--cpu] [--profile]
 """
 from __future__ import annotations
 
@@ -37,19 +39,19 @@ def _plant_loop(scn, n_steps: int) -> None:
             plant.advance(k, 311.0 * cos(w * k), 311.0 * sin(w * k), 0.0)
 
 
-def _timed(fn, repeat: int) -> float:
+def _timed(fn, repeat: int, clock=time.perf_counter) -> float:
     best = math.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
-def rate(fn_steps, n_steps: int, repeat: int) -> float:
+def rate(fn_steps, n_steps: int, repeat: int, clock=time.perf_counter) -> float:
     """Steps per second of fn_steps(n) with the fixed cost of fn_steps(0) removed."""
-    setup = _timed(lambda: fn_steps(0), repeat)
-    total = _timed(lambda: fn_steps(n_steps), repeat)
+    setup = _timed(lambda: fn_steps(0), repeat, clock)
+    total = _timed(lambda: fn_steps(n_steps), repeat, clock)
     return n_steps / max(total - setup, 1e-9)
 
 
@@ -79,6 +81,8 @@ def main(argv=None) -> int:
     ap.add_argument('--scenario', default=None, help='scenario YAML (default: paper.yaml)')
     ap.add_argument('--seconds', type=float, default=2.5, help='simulated time per loop [s]')
     ap.add_argument('--repeat', type=int, default=3, help='best of R runs')
+    ap.add_argument('--cpu', action='store_true',
+                    help='time with the process CPU time (loaded machine) instead of wall time')
     ap.add_argument('--profile', action='store_true', help='cProfile one EKF loop (stderr)')
     a = ap.parse_args(argv)
     from imftc_common.scenario import ScenarioError, load
@@ -96,8 +100,9 @@ def main(argv=None) -> int:
         print('bench_core: --seconds must be > 0 and --repeat >= 1', file=sys.stderr)
         return 2
     n = max(1, int(round(min(a.seconds, scn.run.duration) / scn.run.Ts)))
+    clock = time.process_time if a.cpu else time.perf_counter
     for name, fn in loops(scn):
-        print(f'{name}: {rate(fn, n, a.repeat):.0f} steps/s', flush=True)
+        print(f'{name}: {rate(fn, n, a.repeat, clock):.0f} steps/s', flush=True)
     if a.profile:
         profile(scn, n)
     return 0

@@ -12,7 +12,7 @@ Signatures are given: compiled (or loaded from numba's on-disk cache) at import.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from imftc_common.jit import njit
 
 
 @njit('void(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8, f8, f8, f8[::1])', cache=True)

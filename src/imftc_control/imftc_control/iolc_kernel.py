@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from imftc_common.jit import njit
 
 (C_A1, C_A2, C_A3, C_A4, C_A5, C_P, C_KJ, C_FJ, C_PHI_MIN, C_Y1_ON, C_K2P, C_K1P, C_K0P,
  C_K2W, C_K1W, C_K0W, C_INV1, C_INV2, C_HALF_TS, C_VMAX, C_TS, C_INTEGRAL) = range(22)

@@ -23,7 +23,7 @@ a-priori current, the innovation, S and the NIS (``O_*`` indices).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from imftc_common.jit import njit
 
 # c[] indices
 C_H, C_HH6, C_HHH24, C_A1, C_A3, C_A4, C_A5, C_G, C_P, C_R1, C_R2, C_PHIMIN2 = range(12)

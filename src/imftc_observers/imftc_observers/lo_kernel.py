@@ -10,7 +10,7 @@ Signature given: compiled (or loaded from numba's on-disk cache) at import.
 """
 from __future__ import annotations
 
-from numba import njit
+from imftc_common.jit import njit
 
 # c[] indices (constants; A1, A4, A5, KI_RE, KPHI_C scale with the resistance factor)
 (C_A1, C_A3, C_A4, C_A5, C_G, C_P, C_H, C_H2, C_H3, C_H4, C_KI_RE, C_KI_IM, C_KPHI_C,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from imftc_common.jit import njit
 
 # c[] indices: the MotorCoeffs fields the derivatives use (p as float: p * omega is the same
 # product in Python, where the int is converted exactly)

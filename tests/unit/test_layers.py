@@ -29,7 +29,7 @@ PYTHON = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'matplotlib': 'pytho
           'lz4': 'python3-lz4', 'zstandard': 'python3-zstandard', 'tqdm': 'python3-tqdm',
           'mcap': 'python3-mcap-pip', 'foxglove': 'python3-foxglove-sdk-pip',
           'websockets': 'python3-websockets', 'pyarrow': 'python3-pyarrow',
-          'distributed': 'python3-distributed', 'dask': 'python3-dask'}
+          'distributed': 'python3-distributed', 'dask': 'python3-dask', 'numba': 'python3-numba'}
 
 
 def imports(path: pathlib.Path):

@@ -273,7 +273,7 @@ def test_identify_tones_single_phase_harmonic_counts_once():
 
 def test_auto_estimator_reconstructs_unknown_tones():
     """The FTC in auto mode on the open-loop plant (true state as estimate): 13 + 41 Hz fault at
-    1.0 s, detected within 2 ms, frequencies identified within 2 % 0.25 s later, and after 1.5 s
+    1.0 s, detected within 2 ms, frequencies identified within 2 % ident_window (0.2 s) later, and after 1.5 s
     the predicted fault reconstructs it to the noise level (rms error < 0.05 A of 1 A peak)."""
     global TONES
     saved = TONES
@@ -290,7 +290,7 @@ def test_auto_estimator_reconstructs_unknown_tones():
     t_det = t[np.argmax(R[:, 2] > 0.5)]
     assert 1.0 <= t_det < 1.002
     ident = t[np.argmax(R[:, 7] > 0)]
-    assert ident <= t_det + 0.25 + 2 * TS
+    assert ident <= t_det + p.ident_window + 2 * TS
     assert f_obj.identified_hz(2) == pytest.approx((13.0, 41.0), rel=0.02)
     last = t > 2.3
     err = np.hypot(R[last, 3] - R[last, 5], R[last, 4] - R[last, 6])

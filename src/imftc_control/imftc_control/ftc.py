@@ -47,10 +47,13 @@ class FTCParams:
     frequencies_hz: tuple = (20.0,)     # known fault frequencies (eq. 9), or 'auto'
     # 'auto' (issue 8): the frequencies are not known; after detection up to max_tones tones
     # are identified from the residual (AutoHarmonicEstimator: a spectral estimate over the
-    # first ident_window seconds after detection, refined every ident_window on the last
-    # second) and the exosystem estimator is built on them.
+    # first ident_window seconds after detection, refined every IDENT_REFINE_PERIOD on the
+    # last second) and the exosystem estimator is built on them. 0.2 s: until the first
+    # identification the fault acts uncompensated, and with 0.25 s that interval was 60 % of
+    # the EKF's fault-induced deviation; 0.1-0.15 s put the LO's first tones 2-7 % off (the
+    # Hann main lobe, 4/T wide, then reaches the observer-error lines), measured in docs/ftc.md.
     max_tones: int = 2
-    ident_window: float = 0.25          # s
+    ident_window: float = 0.2           # s
     tone_min_amplitude: float = 0.1     # A: weaker spectral peaks are not taken as fault tones
     include_dc: bool = True             # estimate an offset too
     # phasor: one exosystem shared by the two channels, as the paper writes the fault (eq. 7:
@@ -266,6 +269,7 @@ IDENT_STATOR_GUARD = 3.0    # Hz: no tone taken within this of the stator freque
 IDENT_REL = 0.2             # a tone is at least this fraction of the strongest one
 IDENT_RETUNE = 2e-3         # relative frequency change that rebuilds the estimator
 IDENT_STATIONARY = 5e-3     # the two halves of a refinement record agree within this
+IDENT_REFINE_PERIOD = 0.25  # s between refinements (each costs three FFTs of up to 1 s)
 
 
 def identify_tones(z, Ts: float, max_tones: int, a_min: float, f_stator: float = None):
@@ -322,7 +326,7 @@ class AutoHarmonicEstimator:
 
     Not in the paper (issue 8: a real drive does not know the frequencies of a sensor fault).
     Choice, docs/ftc.md: spectral identification (identify_tones) on the residual recorded
-    after detection, first after ident_window, then every ident_window on the last
+    after detection, first after ident_window, then every IDENT_REFINE_PERIOD on the last
     IDENT_MAX_WINDOW seconds recorded since the last rebuild (frequency resolution and accuracy
     grow with the record), the estimator rebuilt when a frequency moves by more than
     IDENT_RETUNE, keeping the states of
@@ -335,6 +339,7 @@ class AutoHarmonicEstimator:
         self.params = params
         self.Ts = Ts
         self.n_win = max(16, int(round(params.ident_window / Ts)))
+        self.n_refine = max(self.n_win, int(round(IDENT_REFINE_PERIOD / Ts)))
         self.n_max = int(round(IDENT_MAX_WINDOW / Ts))
         self.reset()
 
@@ -406,7 +411,7 @@ class AutoHarmonicEstimator:
             if len(self._buf) > self.n_max:
                 del self._buf[0]
             self._since += 1
-            if self._since >= self.n_win:
+            if self._since >= (self.n_refine if self.freqs else self.n_win):
                 self._since = 0
                 self._identify()
         if self.inner is None:

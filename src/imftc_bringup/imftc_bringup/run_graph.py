@@ -42,6 +42,7 @@ import subprocess
 import sys
 import time
 
+from imftc_common import contract as C
 from imftc_common import topology as T
 
 DEFAULT_PLACEMENT = 'all'
@@ -216,6 +217,13 @@ def node_params(a, scenario: str, out: str) -> dict:
             p[inst.name] = {'observer': o, 'active': 'true' if o == a.observer else 'false',
                             'failover': 'true' if o in (a.observer, a.standby) else 'false',
                             'follow_estimates': 'true' if follow else 'false'}
+            if follow:
+                # the two fail-over observers (active and standby) subscribe to the estimate
+                # too: the active one must wait for them AND the graph's subscribers, or the
+                # barrier could pass before the recorder matched (measured: a chaos round lost
+                # steps 0-19 of the estimate)
+                n = len(T.subscribers(C.ESTIMATE.name)) + (1 if a.standby is None else 2)
+                p[inst.name]['min_subscribers'] = str(n)
     for inst in T.GRAPH:
         if inst.role is not T.RECORDER:
             p.setdefault(inst.name, {})['null_compute'] = 'true' if a.null else 'false'

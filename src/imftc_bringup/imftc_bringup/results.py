@@ -9,11 +9,11 @@ What it runs (in-process monolithic simulator, :func:`imftc_bringup.sim.simulate
 to a temporary MCAP through the contract codec and :class:`StepWriter`, exactly as ``sim.sh``
 does, then measured with :func:`imftc_bringup.report.load_run` / ``compute_metrics``):
 
-* ros_ws/scenarios/paper.yaml and paper_dynamics_fault.yaml x {lo, ekf} x {FTC on, off}: 8 runs,
-  each measured against a fault-free twin (the same scenario without its fault, same seed, one
-  per scenario and observer: 4 more runs): ``fault_dev_rmse`` = RMS(omega - omega_twin) after
+* ros_ws/scenarios/paper.yaml and paper_dynamics_fault.yaml x every registered observer x {FTC
+  on, off}, each measured against a fault-free twin (the same scenario without its fault, same
+  seed, one per scenario and observer): ``fault_dev_rmse`` = RMS(omega - omega_twin) after
   onset and its FTC on/off cut (report.fault_deviation).
-* the Ts-halving check: paper.yaml with Ts = 100 us instead of 200 us (lo, ekf x FTC on/off),
+* the Ts-halving check: paper.yaml with Ts = 100 us instead of 200 us (every observer x FTC on/off),
   with every per-step parameter rescaled so that the continuous-time design is unchanged
   (:func:`halved_ts_scenario`), and each metric's relative change against the Ts = 200 us run.
 
@@ -44,11 +44,14 @@ import time
 
 import numpy as np
 
+from imftc_common import contract as C
+
 ROOT = pathlib.Path(os.environ.get('IMFTC_ROOT') or
                     pathlib.Path(__file__).resolve().parents[3])
 SCENARIO_DIR = ROOT / 'ros_ws' / 'scenarios'
 MAIN_SCENARIOS = ('paper.yaml', 'paper_dynamics_fault.yaml')
-OBSERVERS = ('lo', 'ekf')
+# every registered observer (imftc_observers.registry, names via the package metadata)
+OBSERVERS = C.OBSERVER_NAMES
 PLATEAU_SETTLE = 0.5     # s after a reference plateau starts (see module docstring)
 
 # acceptance thresholds (issue)
@@ -104,6 +107,7 @@ def halved_ts_scenario(scn, noise_density: bool = True):
       FTC q x 1/4 with r unchanged (same bandwidth).
     * ``ftc.n_confirm`` (consecutive samples above the threshold) x 2: the same 1 ms.
     * Continuous-time already (unchanged): LO k, Kp, Ki (the observer multiplies by Ts itself),
+      the MRAS's omega_b, omega_c,
       IOLC lambda_phi, lambda_w, the FTC threshold [A], fault frequencies and amplitudes, the
       reference, the vehicle, the motor. ``n_sub`` (RK4 sub-steps per period) stays 2: the
       plant step h = Ts/2 halves too.

@@ -396,3 +396,19 @@ def test_two_sensor_current_drops_the_faulty_sensor():
         ya, yb = clarke(*m)
         got = two_sensor_current(ya, yb, sum(m) / 3.0, x + 1)
         assert got == pytest.approx(true, abs=1e-12)
+
+
+def test_fault_class_registry_names_modes_and_errors():
+    """The FTC's fault classes are registered once (ftc.FAULT_CLASSES): the ftc.fault_class
+    key accepts exactly their names, the /control/ftc mode of each is its contract name, and
+    an unknown name is a one-line error naming the key and the registered names."""
+    from imftc_common import contract as C
+    from imftc_control import ftc as F
+    assert set(F.FAULT_CLASSES) == {'sensor', 'dynamics'}
+    assert C.FTC_MODES[F.FAULT_CLASSES['sensor'].mode] == 'sensor_exosystem'
+    assert C.FTC_MODES[F.FAULT_CLASSES['dynamics'].mode] == 'dynamics_compensation'
+    with pytest.raises(ValueError) as e:
+        FTCParams(fault_class='actuator').validate()
+    msg = str(e.value)
+    assert msg.startswith('ftc.fault_class: ') and "'sensor'" in msg and "'dynamics'" in msg
+    assert '\n' not in msg

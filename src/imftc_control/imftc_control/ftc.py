@@ -33,10 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imftc_common import contract as C
 from imftc_common.checks import is_finite_number
 from . import ftc_kernel
 
-FAULT_CLASSES = ('sensor', 'dynamics')
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ class FTCParams:
 
     def validate(self, prefix: str = 'ftc') -> None:
         if self.fault_class not in FAULT_CLASSES:
-            raise ValueError(f'{prefix}.fault_class: expected one of {FAULT_CLASSES}, '
+            raise ValueError(f'{prefix}.fault_class: expected one of {tuple(FAULT_CLASSES)}, '
                              f'got {self.fault_class!r}')
         if not (is_finite_number(self.threshold) and self.threshold > 0):
             raise ValueError(f'{prefix}.threshold: must be > 0, got {self.threshold!r}')
@@ -422,6 +422,53 @@ class AutoHarmonicEstimator:
         return self.inner.step(z_alpha, z_beta)
 
 
+class SensorFaultClass:
+    """``fault_class: sensor`` (eq. 6-7, 41-42): the exosystem estimator reconstructs the
+    fault from the residual r = y - i_model; once detected, its one-step prediction f_next
+    corrects the next measurement before the observer uses it."""
+
+    name = 'sensor'
+    mode = C.FTC_MODES.index('sensor_exosystem')
+
+    @staticmethod
+    def reconstruct(ftc, y_a, y_b, r_a, r_b, w_a, w_b, active) -> None:
+        fa, fb, na, nb = ftc.estimator.step(r_a, r_b)
+        ftc.f_hat = (fa, fb)
+        ftc.f_next = (na, nb) if active else (0.0, 0.0)
+        ftc._y_prev = (y_a - ftc.f_next[0], y_b - ftc.f_next[1])
+
+
+class DynamicsFaultClass:
+    """``fault_class: dynamics`` (eq. 1 f_s, 43): the estimator's measurement is the one-step
+    prediction error of the current from the previous MEASURED current (over Ts: A/s) plus the
+    disturbance the plant model already used; once detected, its prediction d_next is
+    compensated by u_ad = -d_next/g (eq. 43) and told to the observer."""
+
+    name = 'dynamics'
+    mode = C.FTC_MODES.index('dynamics_compensation')
+
+    @staticmethod
+    def reconstruct(ftc, y_a, y_b, r_a, r_b, w_a, w_b, active) -> None:
+        Ad, Bd = ftc.Ad, ftc.Bd
+        p_a = y_a - (Ad * ftc._y_prev[0] + Bd * w_a)
+        p_b = y_b - (Ad * ftc._y_prev[1] + Bd * w_b)
+        d_a, d_b = ftc.d_next                                # what the plant model used
+        fa, fb, na, nb = ftc.estimator.step(d_a + p_a / ftc.Ts, d_b + p_b / ftc.Ts)
+        ftc.f_hat = (fa, fb)
+        if active:
+            ftc.d_next = (na, nb)
+            ftc.u_ad = (-na / ftc.g, -nb / ftc.g)            # eq. 43
+        else:
+            ftc.d_next = (0.0, 0.0)
+            ftc.u_ad = (0.0, 0.0)
+        ftc._y_prev = (y_a, y_b)
+
+
+# the FTC's fault classes, registered once: ftc.fault_class names one, FaultTolerance.step
+# hands the reconstruction to it, /control/ftc's mode is its FTC_MODES entry
+FAULT_CLASSES = {c.name: c for c in (SensorFaultClass, DynamicsFaultClass)}
+
+
 class FaultTolerance:
     """Residual (eq. 39), latched detection, reconstruction (eq. 41-42) and reconfiguration (eq. 43).
 
@@ -459,6 +506,7 @@ class FaultTolerance:
         self.c = coeffs
         self.g = coeffs.g
         self._set_kappa(1.0)
+        self.fault_class = FAULT_CLASSES[params.fault_class]
         if params.auto:
             self.estimator = AutoHarmonicEstimator(params, Ts)
         elif params.phasor:
@@ -513,7 +561,6 @@ class FaultTolerance:
         averaged over the two ends of the period (trapezoid, second order); the voltage is
         exactly held (ZOH, as the inverter applies it).
         """
-        sensor = self.params.fault_class == 'sensor'
         Ad, Bd = self.Ad, self.Bd
         e1 = self._emf(x_hat)
         e0 = self._emf(self._x_prev) if self._x_prev is not None else e1
@@ -547,25 +594,7 @@ class FaultTolerance:
         # while isolating and once a phase sensor is isolated the exosystem correction is off:
         # the observer stage rebuilds the current from the two healthy sensors instead
         active = self.params.enabled and self.detected and self._iso_n < 0 and not self.phase
-        if sensor:
-            fa, fb, na, nb = self.estimator.step(r_a, r_b)
-            self.f_hat = (fa, fb)
-            self.f_next = (na, nb) if active else (0.0, 0.0)
-            self._y_prev = (y_a - self.f_next[0], y_b - self.f_next[1])
-        else:
-            # one-step prediction from the previous measured current (reconstruction only)
-            p_a = y_a - (Ad * self._y_prev[0] + Bd * w_a)
-            p_b = y_b - (Ad * self._y_prev[1] + Bd * w_b)
-            d_a, d_b = self.d_next                               # what the plant model used
-            fa, fb, na, nb = self.estimator.step(d_a + p_a / self.Ts, d_b + p_b / self.Ts)
-            self.f_hat = (fa, fb)
-            if active:
-                self.d_next = (na, nb)
-                self.u_ad = (-na / self.g, -nb / self.g)         # eq. 43
-            else:
-                self.d_next = (0.0, 0.0)
-                self.u_ad = (0.0, 0.0)
-            self._y_prev = (y_a, y_b)
+        self.fault_class.reconstruct(self, y_a, y_b, r_a, r_b, w_a, w_b, active)
         return self
 
     def _isolate(self, y_a, y_b, y_0, m_a, m_b) -> None:
@@ -619,7 +648,7 @@ class FaultTolerance:
             return 0
         if self.phase:     # isolated phase sensor: 0 none, 1-3 = a-c
             return 3
-        return 1 if self.params.fault_class == 'sensor' else 2
+        return self.fault_class.mode
 
     def identified_hz(self, n: int):
         """The first n identified fault frequencies (auto mode), zero-padded."""

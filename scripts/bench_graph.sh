@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Lockstep throughput of the real graph (recorder on) and of a null graph with the same topology,
 # message types and hop count but trivial callbacks, for several placements, in ONE run.
-#   scripts/bench_graph.sh [--scenario FILE] [--observer lo|ekf] [--repeat N]
+#   scripts/bench_graph.sh [--scenario FILE] [--observer NAME] [--repeat N]
 #                          [--placements "all none GROUPS ..."]
 # Prints per placement P: "graph[P]: BEST steps/s (median M of N)", "null graph[P]: ...",
 # "ratio[P]: R" (best graph / best null), with steps/s from the plant's first to last step (no

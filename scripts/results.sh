@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerate docs/results.md: paper.yaml and paper_dynamics_fault.yaml x {lo, ekf} x FTC on/off
+# Regenerate docs/results.md: paper.yaml and paper_dynamics_fault.yaml x every registered observer x FTC on/off
 # (monolithic simulator in-process, 2 worker processes), metrics via imftc_bringup.report,
 # acceptance checks (PASS/FAIL) and the Ts-halving check (paper.yaml at Ts = 100 us).
 #   scripts/results.sh [--out FILE] [--workers N] [--no-ts-check] [--keep-bags DIR] [--issue8]

@@ -10,10 +10,10 @@ from imftc_common.checks import finite_number, is_finite_number, positive
 from imftc_control.ftc import FTCParams
 from imftc_control.iolc import IOLCParams
 from imftc_ev.driver import ReferenceParams
-from imftc_ev.vehicle import VehicleParams
+from imftc_common.vehicle_params import VehicleParams
 from imftc_observers.ekf import EKFParams
 from imftc_observers.luenberger import LOParams
-from imftc_plant.motor import MotorParams
+from imftc_common.motor_params import MotorParams
 
 BAD = (float('nan'), float('inf'), -float('inf'), True, '2.0', None, [1.0])
 

@@ -14,7 +14,7 @@ import pytest
 
 from imftc_observers import ekf_kernel as K
 from imftc_observers.ekf import EKFParams, ExtendedKalmanFilter, ekf_model
-from imftc_plant.motor import MotorParams
+from imftc_common.motor_params import MotorParams
 
 MOTOR = MotorParams()
 TS = 200e-6

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from imftc_control.iolc import IOLC, IOLCParams, lie_derivatives
-from imftc_plant.motor import MotorParams
+from imftc_common.motor_params import MotorParams
 
 MOTOR = MotorParams()
 TS = 200e-6

@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from imftc_observers.luenberger import LOParams, LuenbergerObserver
-from imftc_plant.motor import MotorParams
+from imftc_common.motor_params import MotorParams
 
 MOTOR = MotorParams()
 TS = 200e-6

@@ -11,7 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from imftc_plant.motor import InductionMotor, MotorParams, rk4_step
+from imftc_common.motor_params import MotorParams
+from imftc_plant.motor import InductionMotor, rk4_step
 
 MOTOR = MotorParams()
 TS = 200e-6

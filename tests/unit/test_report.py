@@ -342,6 +342,11 @@ def test_fault_deviation_against_twin():
     assert rms == pytest.approx(math.sqrt(2.0), rel=1e-2)
     assert mx == pytest.approx(2.0, rel=1e-3)
     assert R.fault_deviation(run, None, 1.0) == (None, None)
+    # a twin sampled at other times is a ReportError naming the twin (a one-line CLI error)
+    twin['t'] = twin['t'] + 1e-4
+    twin['meta'] = dict(twin.get('meta') or {}, label='the_twin')
+    with pytest.raises(R.ReportError, match='the_twin: the twin run has other sample times'):
+        R.fault_deviation(run, twin, 1.0)
 
 
 def _relabel(src, dst, frame):

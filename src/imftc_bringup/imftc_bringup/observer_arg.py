@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 
-from imftc_observers.registry import expected, observer_types
+from imftc_observers.registry import name_error, observer_types
 
 
 def main(argv=None) -> int:
@@ -19,8 +19,9 @@ def main(argv=None) -> int:
         print('usage: python -m imftc_bringup.observer_arg PROG NAME | --list', file=sys.stderr)
         return 2
     prog, name = argv
-    if name not in observer_types():
-        print(f"{prog}: unknown observer '{name}' (expected {expected()})", file=sys.stderr)
+    err = name_error(name)
+    if err:
+        print(f'{prog}: {err}', file=sys.stderr)
         return 2
     return 0
 

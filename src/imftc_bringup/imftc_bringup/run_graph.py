@@ -127,12 +127,15 @@ def parse(argv):
     ap.add_argument('--set', action='append', default=[], metavar='NODE:PARAM:=VALUE',
                     help='an extra parameter of one node (e.g. a test\'s fault injection)')
     a = ap.parse_args(argv)
-    from imftc_observers.registry import expected, observer_types
-    if a.observer not in observer_types():
-        raise Usage(f"unknown observer '{a.observer}' (expected {expected()})")
+    from imftc_observers.registry import name_error, observer_types
+    err = name_error(a.observer)
+    if err:
+        raise Usage(err)
     # the one observer that takes over from the active one on a failure (the first other one
-    # in registry order): only these two fail over, so a failure never activates two standbys
-    a.standby = None if a.no_failover else next(o for o in observer_types() if o != a.observer)
+    # in registry order): only these two fail over, so a failure never activates two standbys;
+    # none when only one observer is registered
+    a.standby = None if a.no_failover else next(
+        (o for o in observer_types() if o != a.observer), None)
     if not pathlib.Path(a.scenario).is_file():
         raise Usage(f'scenario file not found: {a.scenario}')
     from imftc_bringup.scenario import ScenarioError, load

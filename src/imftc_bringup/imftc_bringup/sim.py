@@ -97,9 +97,10 @@ def main(argv=None) -> int:
     ap.add_argument('--out', required=True, help='output MCAP file')
     ap.add_argument('--quiet', action='store_true')
     a = ap.parse_args(argv)
-    from imftc_observers.registry import expected, observer_types
-    if a.observer not in observer_types():
-        print(f"sim: unknown observer '{a.observer}' (expected {expected()})", file=sys.stderr)
+    from imftc_observers.registry import name_error
+    err = name_error(a.observer)
+    if err:
+        print(f'sim: {err}', file=sys.stderr)
         return 2
     try:
         scn = load(a.scenario)

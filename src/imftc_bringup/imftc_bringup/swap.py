@@ -26,10 +26,10 @@ def main(argv=None) -> int:  # noqa: C901 (one linear sequence)
         argv, ros_args = argv[:i], argv[i:]
     a = ap.parse_args(argv)
     from imftc_common import contract as C
-    from imftc_observers.registry import expected, observer_types
-    if a.observer not in observer_types():
-        print(f"swap_observer: unknown observer '{a.observer}' (expected {expected()})",
-              file=sys.stderr)
+    from imftc_observers.registry import name_error, observer_types
+    err = name_error(a.observer)
+    if err:
+        print(f'swap_observer: {err}', file=sys.stderr)
         return 2
     import rclpy
     from imftc_common.node_main import close_node

@@ -535,14 +535,19 @@ class BagWriter:
 
     def _finish_chunk(self) -> None:
         """Write the chunk in progress (if any) and its message indexes in one pwrite. The
-        chunk leaves memory only once written (a KeyboardInterrupt in between loses nothing:
-        close() writes it again at the same place)."""
+        chunk leaves memory exactly when the file position has moved past it: a
+        KeyboardInterrupt before the write loses nothing (close() writes it again at the same
+        place), one just after it does not make close() write it a second time."""
         if not self._recs:
             return
-        blob, entry = self._encode_chunk(self._recs, self._fpos[0])
-        self._append(blob)
-        self._done.append(entry)
-        self._recs, self._size = [], 0
+        pos = self._fpos[0]
+        blob, entry = self._encode_chunk(self._recs, pos)
+        try:
+            self._append(blob)
+        finally:
+            if self._fpos[0] != pos:
+                self._done.append(entry)
+                self._recs, self._size = [], 0
 
     def close(self) -> None:
         """Finalise the file (summary, chunk indexes, statistics, footer).  Idempotent."""

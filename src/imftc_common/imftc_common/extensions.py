@@ -16,12 +16,11 @@ OBSERVERS = 'imftc.observers'
 
 
 def registered_names(group: str) -> tuple:
-    """The entry-point names of ``group``, in declaration order, each once."""
-    out = []
-    for ep in importlib.metadata.entry_points(group=group):
-        if ep.name not in out:
-            out.append(ep.name)
-    return tuple(out)
+    """The entry-point names of ``group``, each once, SORTED: the installed metadata does not
+    keep setup.py's declaration order (setuptools writes entry_points.txt sorted), so the order
+    is defined here rather than left to the installer; node lists, messages, reports and the
+    standby choice of run_graph follow it."""
+    return tuple(sorted({ep.name for ep in importlib.metadata.entry_points(group=group)}))
 
 
 def observer_names() -> tuple:

@@ -44,8 +44,6 @@ def harmonic_step(psi, M, PL, Theta, thl, z_alpha, z_beta, out):
 def phasor_step(psi, L, Phi, H, z_alpha, z_beta, out):
     """PhasorFaultEstimator.step in place on psi (n, a-priori): out as harmonic_step."""
     n = psi.shape[0]
-    e0 = z_alpha
-    e1 = z_beta
     h0 = 0.0
     h1 = 0.0
     for k in range(n):

@@ -1,7 +1,8 @@
 """The one observer interface (paper section 4) and the factory of the registered observers.
 
-Both observers (adaptive Luenberger, paper eq. 31-34, :mod:`.luenberger`; extended Kalman
-filter, paper eq. 35-38, :mod:`.ekf`) estimate
+Every registered observer (the paper's two: adaptive Luenberger, eq. 31-34, :mod:`.luenberger`,
+and extended Kalman filter, eq. 35-38, :mod:`.ekf`; the rotor-flux MRAS of Schauder 1992,
+:mod:`.mras`, issue 11) estimates
 
     ``x_hat = [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]``
 

@@ -41,7 +41,7 @@ from imftc_common import contract as C
 from imftc_common import topology as T
 from imftc_common.lockstep import STANDBY_WINDOW, Lockstep, NodeFailure
 from imftc_common.node_main import ConfigError, param, run
-from imftc_observers.registry import expected, observer_types
+from imftc_observers.registry import name_error
 from imftc_observers.schema import load_scenario  # noqa: F401  (node_main's loader)
 from imftc_observers.stages import ObserverStage
 
@@ -59,9 +59,9 @@ class ObserverNode(LifecycleNode):
 
     def setup(self, scn):
         name = param(self, 'observer', '')
-        if name not in observer_types():
-            raise ConfigError(f"parameter observer: unknown observer '{name}' "
-                              f"(expected {expected()})")
+        err = name_error(name)
+        if err:
+            raise ConfigError(f'parameter observer: {err}')
         active = param(self, 'active', True)
         self.failover = param(self, 'failover', True)
         # fault-injection hook of the fail-over tests: raise in the estimation of this step

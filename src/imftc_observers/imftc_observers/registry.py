@@ -29,7 +29,8 @@ class ObserverType:
 
 @functools.lru_cache(maxsize=None)
 def observer_types() -> dict:
-    """name -> ObserverType of every registered observer, in registration order."""
+    """name -> ObserverType of every registered observer, in the names' order (sorted:
+    imftc_common.extensions.registered_names)."""
     eps = {ep.name: ep for ep in importlib.metadata.entry_points(group=OBSERVERS)}
     out = {}
     for name in observer_names():
@@ -41,12 +42,20 @@ def observer_types() -> dict:
     return out
 
 
+def name_error(name: str):
+    """None if ``name`` is a registered observer, else the one-line reason "unknown observer
+    'x' (expected ...)" that every tool prefixes with its own name."""
+    if name in observer_types():
+        return None
+    return f"unknown observer '{name}' (expected {expected()})"
+
+
 def observer_type(name: str) -> ObserverType:
     """The registered observer ``name``; ValueError naming the registered ones otherwise."""
-    types = observer_types()
-    if name not in types:
-        raise ValueError(f"observer: unknown observer '{name}' (expected {expected()})")
-    return types[name]
+    err = name_error(name)
+    if err:
+        raise ValueError(f'observer: {err}')
+    return observer_types()[name]
 
 
 def expected() -> str:

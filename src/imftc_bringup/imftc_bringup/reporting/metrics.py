@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from imftc_bringup.reporting.decode import ReportError
+
 T_SETTLE = 0.5          # s after the first sample: end of the flux build-up (see module doc)
 RECON_SKIP = 0.2        # s after T_f before the reconstruction error is measured
 ONSET_K_SIGMA = 8.0     # fault onset: |e| above this many noise sigmas

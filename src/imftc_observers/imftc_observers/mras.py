@@ -79,6 +79,7 @@ class MRASObserver(Observer):
         self.Kp = p.omega_b / c.p
         self.Ki = self.Kp / c.Tr
         self._lr_lm = c.Lr / c.Lm
+        self._lm = c.Lm
         self._sLs = c.sigma * c.Ls
         self._ec = math.exp(-p.omega_c * h)          # exact first-order filter over one period
         self._gc = (1.0 - self._ec) / p.omega_c
@@ -93,6 +94,7 @@ class MRASObserver(Observer):
         self.x_hat = list(x)
         self._y = i
         self._phi_i = phi
+        self._phi = phi
         self._phi_lp = 0j                              # high-pass of phi_i starts at phi_i
         self._i_lp = 0j                                # ... and of i at i
         self._psi = phi / self._lr_lm + self._sLs * i  # so that phi_v = phi_i at the restart
@@ -107,7 +109,7 @@ class MRASObserver(Observer):
         c = self.coeffs
         h = self.Ts
         beta = complex(c.a5, c.p * self.x_hat[4])
-        zi, zp = self._y, self._phi_i
+        zi, zp = self._y, self._phi
         vi = c.a1 * zi - c.a3 * beta * zp + c.g * u + d
         vp = c.a4 * zi + beta * zp
         wi, wp = vi, vp
@@ -136,14 +138,21 @@ class MRASObserver(Observer):
         self._phi_lp = ec * self._phi_lp + (1.0 - ec) * phi_i
         phi_if = phi_i - self._phi_lp
         # speed adaptation on the angle between the two (high-passed) fluxes
-        n = max(abs(phi_v), self.params.phi_min)
-        eps = (phi_if.real * phi_v.imag - phi_if.imag * phi_v.real) / (n * n)
+        n2 = max(abs(phi_v), self.params.phi_min) ** 2
+        dlt = phi_if.conjugate() * (phi_v - phi_if) / n2
+        m2 = max(abs(phi_i), self.params.phi_min) ** 2
+        wslTr = self._lm * (phi_i.real * i_mid.imag - phi_i.imag * i_mid.real) / m2
+        eps = dlt.imag + wslTr * dlt.real
         self._integ += self.Ki * h * eps
         omega = self.Kp * eps + self._integ
+        # published flux: the voltage model above omega_c, the current model below
+        phi = phi_v + self._phi_lp
         self._phi_i = phi_i
+        self._phi = phi
         self._y = y
         self.eps = eps
-        self.x_hat = [y_alpha, y_beta, phi_i.real, phi_i.imag, omega]
+        self.phi_v = phi_v                         # diagnostics, like eps
+        self.x_hat = [y_alpha, y_beta, phi.real, phi.imag, omega]
         self.i_pred = (i_pred.real, i_pred.imag)
         self.innovation = (y_alpha - i_pred.real, y_beta - i_pred.imag)
         self.k += 1

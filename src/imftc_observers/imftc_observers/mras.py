@@ -13,11 +13,21 @@ rotor flux in the stationary frame (complex notation, i = i_s_alpha + j i_s_beta
 
       dphi_i/dt = a4 i + (a5 + j p omega_hat) phi_i
 
-and the speed is adapted until the two agree: the cross product of the fluxes,
+and the speed is adapted until the two agree. With the complex mismatch in the adaptive flux's
+frame, dlt = conj(phi_i) (phi_v - phi_i) / |phi_v|^2, the error is
 
-      eps = Im(conj(phi_i) phi_v) / |phi_v|^2          (the angle of phi_v ahead of phi_i, rad)
+      eps = Im(dlt) + w_sl Tr Re(dlt),   w_sl Tr = Lm Im(conj(phi_i) i) / |phi_i|^2   (estimated slip)
 
-drives a PI law omega_hat = Kp eps + Ki integral(eps dt).
+and drives a PI law omega_hat = Kp eps + Ki integral(eps dt).
+
+Why not Schauder's bare cross product Im(dlt) (measured, the first version of this module): a
+speed error dw turns the current model in its flux frame by dlt' = -(1/Tr + j w_sl) dlt + j p dw,
+so at steady state Im(dlt) = p dw Tr / (1 + (w_sl Tr)^2): the loop gain falls with the load
+(w_sl Tr = Lm i_q / |phi_r|, 2-3 while the vehicle accelerates at 40 rad/s^2), the ~10x lower
+gain seen on paper.yaml (speed lag 3-7 rad/s on the ramps, pre-fault RMSE 6.5 rad/s). The term
+w_sl Tr Re(dlt) restores the static gain p dw Tr at any load (transfer p dw (s + 1/Tr +
+w_sl^2 Tr) / ((s + 1/Tr)^2 + w_sl^2), -> p dw / s at high frequency), so the design below holds
+motoring and regenerating (w_sl < 0 flips both terms together).
 
 Choices (documented in docs/model.md terms):
 
@@ -26,19 +36,32 @@ Choices (documented in docs/model.md terms):
   with 1/(s + omega_c) (= F(s)/s exactly) and subtracts sigma Ls F(s) i; the current model's flux
   is high-passed the same way before the comparison, so the filter's phase shift, equal on both
   sides, does not bias the speed (it only weakens the comparison below ~omega_c).
-* Gains: a speed error dw (mechanical) makes the current-model flux settle at an angle
-  p dw Tr behind the true one (its rotor pole -1/Tr; light load), so eps ~ p dw / (s + 1/Tr).
+* Gains: with the slip-compensated eps, eps ~ p dw / (s + 1/Tr) in the low-slip approximation.
   The PI zero is put on that pole, Ki / Kp = 1/Tr, leaving the loop p Kp / s: a first-order
   speed-estimation loop of bandwidth omega_b = p Kp. Default omega_b = 60 rad/s (the speed loop of
-  the IOLC is lambda_w = 40 1/s).
+  the IOLC is lambda_w = 40 1/s): a 40 rad/s^2 ramp is followed 0.67 rad/s behind.
+* Published flux (x_hat[2:4], what the controller orients on and the FTC's current model
+  uses): the complementary blend F(s) phi_r(voltage) + (1 - F(s)) phi_i = phi_v + LP(phi_i)
+  (Holtz, Proc. IEEE 90(8) 2002: the voltage model where it is good, above omega_c of stator
+  frequency; the speed-adapted current model at standstill). The current model alone carries the
+  speed lag as an angle error p dw Tr (0.1 rad on the ramps): through the FTC's back-EMF term that
+  is a residual of ~0.4 A at 15 rad/s, the false alarm at 0.77 s of the first version.
+  Once the FTC has detected (``hold_resistance``, set by the observer stage at detection) the
+  published flux is the current model phi_i: the voltage model feeds the corrected measurement
+  straight through sigma Ls i into the flux (a3 (Lr/Lm) sigma Ls = 1, so a current error f gives
+  a back-EMF error j p omega f in the FTC's model, gain p omega / |a1| = 1.6 at 80 rad/s), which
+  closed the fault-reconstruction loop with a gain > 1 (measured: diverged 1 s after detection).
+* Measured on paper.yaml (noise, vehicle load, sensor fault at 12 s, Rs/Rr x 1.5 at 14-16 s),
+  FTC on: pre-fault speed-estimation RMSE 0.51 rad/s (was 6.5), flux-estimation error RMSE
+  0.005 Wb (was 0.22), no false alarm, detection at 12.02 s, stable 0-20 s (docs/model.md).
 * Known limits (why the paper's observers are full-order): the voltage model needs Rs (a stator-
   resistance error biases the flux at low speed) and is weak below ~omega_c of stator frequency;
   currents are not filtered (the estimate's current is the measurement).
 
-Interface (imftc_observers.base): ``x_hat = [y_alpha, y_beta, phi_i_alpha, phi_i_beta,
+Interface (imftc_observers.base): ``x_hat = [y_alpha, y_beta, phi_alpha, phi_beta,
 omega_hat]``; ``i_pred`` is the one-step prediction of the current through the full model
 (held u, d, omega_hat; the RK4-equivalent Taylor map of base), from the previous measurement and
-the adaptive flux, so that the FTC's residual (paper eq. 39) has the same meaning as with the LO
+the published flux (phi_alpha, phi_beta: the blend above), so that the FTC's residual (paper eq. 39) has the same meaning as with the LO
 and the EKF; ``innovation = y - i_pred``.
 """
 from __future__ import annotations
@@ -146,7 +169,7 @@ class MRASObserver(Observer):
         self._integ += self.Ki * h * eps
         omega = self.Kp * eps + self._integ
         # published flux: the voltage model above omega_c, the current model below
-        phi = phi_v + self._phi_lp
+        phi = phi_i if self.hold_resistance else phi_v + self._phi_lp
         self._phi_i = phi_i
         self._phi = phi
         self._y = y

@@ -37,10 +37,9 @@ def test_swap_lo_to_mras_and_back(procs, tmp_path):
     g, bag, progress = slow_graph(procs, tmp_path, observer='lo', realtime='0.05')
     swaps = []
     # Both swaps early in the ramp (paced at 1/20 of real time so that they land near the
-    # target): from ~0.5 s on the MRAS lags the ramp by several rad/s (a / omega_b; 7-9 rad/s
-    # later, and under the sensor fault from 0.7 s the MRAS-FTC drive strays up to 22 rad/s,
-    # LO 6), and the MRAS run is then no counterfactual for a swap from it: the check below
-    # would measure the MRAS's weakness, not the swap.
+    # target), before the smoke scenario's sensor fault at 0.7 s: the check below compares each
+    # swap with the simulator run of the observer active before it, which stops being a
+    # counterfactual once the fault has been handled differently by the two observers.
     for at, old, new in ((0.2, 'lo', 'mras'), (0.3, 'mras', 'lo')):
         wait_until(lambda: progress() > at or not g.alive(), 120, f'the run to reach t = {at} s')
         assert g.alive(), g.text()
@@ -61,7 +60,8 @@ def test_swap_lo_to_mras_and_back(procs, tmp_path):
     assert frames == ['lo'] * k1 + ['mras'] * (k2 - k1) + ['lo'] * (N_SMOKE + 1 - k2)
     run = load_run(bag)
     ref = {o: load_run(run_sim(tmp_path, o)) for o in ('lo', 'mras')}
-    assert k2 < 2600, f'second swap at step {k2}: later than the MRAS estimate is good'
+    # the 50 ms window after the second swap must end before the fault at 0.7 s (step 3500)
+    assert k2 + 250 <= 3500, f'second swap at step {k2}: its window reaches the fault at 0.7 s'
     bumps = []
     for k, old, _new in swaps:
         # Bumpless, as the LO -> EKF swap of test_graph.py: the speed change over the 50 ms

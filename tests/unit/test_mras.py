@@ -27,9 +27,9 @@ def test_speed_and_flux_converge_from_a_wrong_speed_and_through_a_load_step(key)
     E, _, _ = run(obs, U, Y, K0, x0)
     Xt = X[K0 + 1:]
     we = np.abs(E[:, 4] - Xt[:, 4])
-    # loop bandwidth 60 rad/s: a 20 % error is gone within ~5/60 s; the high-pass on both fluxes
-    # (omega_c = 5 rad/s) leaves a start transient that dies with it: 0.3 s for both. Measured
-    # worst error 0.18 % of the speed before the load step, 0.06 % from 0.3 s after it (bounds
+    # loop bandwidth 200 rad/s: a 20 % error is gone within ~5/200 s; the high-pass on both
+    # fluxes (omega_c = 5 rad/s) leaves a start transient that dies with it: 0.3 s for both.
+    # Measured worst error 0.05 % of the speed before the load step, 0.06 % from 0.3 s after it (bounds
     # 0.5 %: the noise-free plant; the speed itself dips and recovers over ~0.2 s after the step).
     settled = int(0.3 / TS)
     before_load = slice(settled, KL - K0 - 1)
@@ -37,7 +37,7 @@ def test_speed_and_flux_converge_from_a_wrong_speed_and_through_a_load_step(key)
     after = slice(KL - K0 - 1 + settled, None)
     assert we[after].max() < 0.005 * abs(Xt[after, 4]).mean(), we[after].max()
     # The published flux is the voltage model above omega_c (module docstring), which does not
-    # carry the speed lag: measured 0.07-0.09 % of |phi_r| from 0.3 s after the step, 0.05-0.06 %
+    # carry the speed lag: measured 0.06-0.08 % of |phi_r| from 0.3 s after the step, 0.05-0.06 %
     # at the end (bounds 0.3 %, 0.2 %).
     fe = np.hypot(E[:, 2] - Xt[:, 2], E[:, 3] - Xt[:, 3]) / np.hypot(Xt[:, 2], Xt[:, 3])
     assert fe[after].max() < 0.003, fe[after].max()
@@ -84,14 +84,15 @@ def test_registered_and_configured_from_the_scenario():
         parse({**base, 'observers': {'mras': {'omega_c': -1.0}}}, 'x.yaml')
 
 
-@pytest.mark.parametrize('T_L, bound', [(0.0, 0.01), (5.0, 0.04), (10.0, 0.15)])
+@pytest.mark.parametrize('T_L, bound', [(0.0, 0.005), (5.0, 0.012), (10.0, 0.06)])
 def test_speed_loop_keeps_its_gain_under_load(T_L, bound):
     """The slip-compensated error (module docstring) keeps the loop gain p dw Tr at any load.
 
     311 V / 50 Hz loaded from the start (10 N.m is twice rated: 115 rad/s, w_sl Tr ~ 2), 10 %
     speed error at the start: the largest error from 0.2 s on, relative to the initial one,
-    measured 0.0015 / 0.021 / 0.096 (bounds ~1.5x). Schauder's bare cross product Im(dlt), whose
-    gain falls as 1 / (1 + (w_sl Tr)^2), measured 0.0014 / 0.079 / 2.5 (diverging at 10 N.m)."""
+    measured 0.0022 / 0.0072 / 0.039 (bounds ~1.6x). Schauder's bare cross product Im(dlt), whose
+    gain falls as 1 / (1 + (w_sl Tr)^2), measured 0.0022 / 0.018 / 0.51 (omega_b = 60:
+    0.0014 / 0.079 / 2.5, diverging at 10 N.m)."""
     X, U, Y = simulate(311.0, 50.0, T=1.0, t_load=0.0, T_L=T_L)
     obs = MRASObserver(MOTOR, TS)
     x0 = list(X[K0, :5])

@@ -38,8 +38,15 @@ Choices (documented in docs/model.md terms):
   sides, does not bias the speed (it only weakens the comparison below ~omega_c).
 * Gains: with the slip-compensated eps, eps ~ p dw / (s + 1/Tr) in the low-slip approximation.
   The PI zero is put on that pole, Ki / Kp = 1/Tr, leaving the loop p Kp / s: a first-order
-  speed-estimation loop of bandwidth omega_b = p Kp. Default omega_b = 60 rad/s (the speed loop of
-  the IOLC is lambda_w = 40 1/s): a 40 rad/s^2 ramp is followed 0.67 rad/s behind.
+  speed-estimation loop of bandwidth omega_b = p Kp. Default omega_b = 200 rad/s: a 40 rad/s^2
+  ramp is followed a / omega_b = 0.2 rad/s behind, 5x the IOLC speed loop (lambda_w = 40 1/s),
+  0.04 rad per sample. The bound that sets it is the FTC: its current model reads a speed error
+  through the back-EMF a3 p dw |phi_r|, ~0.25 A per rad/s against the 0.3 A threshold, so the
+  ramp lag must stay well below 1 rad/s. Measured (FTC on, 0.5-12 s, speed-est. RMSE / largest
+  residual on paper.yaml / on paper_dynamics_fault.yaml, which has no arm delay and no kappa
+  adaptation): omega_b = 60: 0.51 rad/s / 0.29 A there, false alarm at 0.79 s; 120: 0.28, false
+  alarm at 1.01 s; 150: 0.24 / 0.15 / 0.28 A; 200: 0.23 / 0.13 / 0.21 A; 300: 0.31 (noise) /
+  0.09 / 0.16 A.
 * Published flux (x_hat[2:4], what the controller orients on and the FTC's current model
   uses): the complementary blend F(s) phi_r(voltage) + (1 - F(s)) phi_i = phi_v + LP(phi_i)
   (Holtz, Proc. IEEE 90(8) 2002: the voltage model where it is good, above omega_c of stator
@@ -52,8 +59,10 @@ Choices (documented in docs/model.md terms):
   a back-EMF error j p omega f in the FTC's model, gain p omega / |a1| = 1.6 at 80 rad/s), which
   closed the fault-reconstruction loop with a gain > 1 (measured: diverged 1 s after detection).
 * Measured on paper.yaml (noise, vehicle load, sensor fault at 12 s, Rs/Rr x 1.5 at 14-16 s),
-  FTC on: pre-fault speed-estimation RMSE 0.51 rad/s (was 6.5), flux-estimation error RMSE
-  0.005 Wb (was 0.22), no false alarm, detection at 12.02 s, stable 0-20 s (docs/model.md).
+  FTC on, `scripts/sim.sh --observer mras` + `scripts/report.sh`: pre-fault speed-estimation
+  RMSE 0.21 rad/s (first version 6.3; LO 0.27, EKF 0.45), flux-estimation RMSE 0.0018 Wb (was
+  0.165), no false alarm (was 0.77 s), detection 0.8 ms after the fault, no divergence 0-20 s
+  (true states diverged at 9.3 s), post-fault speed-est. RMSE 0.62 rad/s (docs/model.md).
 * Known limits (why the paper's observers are full-order): the voltage model needs Rs (a stator-
   resistance error biases the flux at low speed) and is weak below ~omega_c of stator frequency;
   currents are not filtered (the estimate's current is the measurement).
@@ -80,9 +89,15 @@ from .registry import ObserverType
 class MRASParams:
     """MRAS tuning (not in the paper; module docstring)."""
 
-    omega_b: float = 60.0     # rad/s: bandwidth of the speed-estimation loop (Kp = omega_b / p)
+    omega_b: float = 200.0    # rad/s: bandwidth of the speed-estimation loop (Kp = omega_b / p)
     omega_c: float = 5.0      # rad/s: corner of the drift-removing high-pass on both fluxes
-    phi_min: float = 0.05     # Wb: floor of |phi_v| in the normalisation of eps (start-up)
+    # Wb: floor of |phi_v| (and |phi_i|) in the normalisation of eps and of the slip: below it the
+    # adaptation gain fades as |phi_v|^2 / phi_min^2, since the speed is unobservable without
+    # flux (and the high-passed voltage model has none at standstill). A quarter of phi_ref as
+    # the EKF's phi_min. Measured on paper.yaml (omega_b = 200, flux build-up at standstill
+    # 0-0.3 s): largest |omega_hat - omega| before 0.5 s 86 rad/s at 0.05 Wb, 1.2 at 0.1, 0.89 at
+    # 0.2, 0.71 at 0.3; pre-fault speed-est. RMSE 0.232 / 0.239 / 0.207 / 0.201 rad/s.
+    phi_min: float = 0.2
 
     def validate(self, prefix: str = 'observers.mras') -> None:
         for k in ('omega_b', 'omega_c', 'phi_min'):

@@ -63,6 +63,10 @@ Choices (documented in docs/model.md terms):
   RMSE 0.21 rad/s (first version 6.3; LO 0.27, EKF 0.45), flux-estimation RMSE 0.0018 Wb (was
   0.165), no false alarm (was 0.77 s), detection 0.8 ms after the fault, no divergence 0-20 s
   (true states diverged at 9.3 s), post-fault speed-est. RMSE 0.62 rad/s (docs/model.md).
+* The FTC's dynamics-fault estimate d (A/s in di/dt) is the stator voltage sigma Ls d = d / g
+  the inverter did not apply: the voltage model integrates u + d / g, as the current prediction
+  does. paper_dynamics_fault.yaml, FTC on: post-fault speed-est. RMSE 15.2 -> 2.5 rad/s,
+  reconstruction error 0.28 -> 0.023, recovered (was not).
 * Known limits (why the paper's observers are full-order): the voltage model needs Rs (a stator-
   resistance error biases the flux at low speed) and is weak below ~omega_c of stator frequency;
   currents are not filtered (the estimate's current is the measurement).
@@ -162,11 +166,13 @@ class MRASObserver(Observer):
         h = self.Ts
         y = complex(y_alpha, y_beta)
         u = complex(u_alpha, u_beta)
-        i_pred = self._predict_current(u, complex(d_alpha, d_beta))
+        d = complex(d_alpha, d_beta)
+        i_pred = self._predict_current(u, d)
         i_mid = 0.5 * (self._y + y)                   # the current over the period
-        # reference (voltage) model, integrated through 1/(s + omega_c)
+        # reference (voltage) model, integrated through 1/(s + omega_c); the known current-dynamics
+        # disturbance d (A/s, the FTC's f_s estimate) is a stator voltage sigma Ls d = d / g
         ec, gc = self._ec, self._gc
-        self._psi = ec * self._psi + gc * (u - c.Rs * i_mid)
+        self._psi = ec * self._psi + gc * (u + d / c.g - c.Rs * i_mid)
         self._i_lp = ec * self._i_lp + (1.0 - ec) * i_mid
         phi_v = self._lr_lm * (self._psi - self._sLs * (y - self._i_lp))
         # adaptive (current) model, exact for the held current and speed

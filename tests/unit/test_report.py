@@ -345,8 +345,11 @@ def test_fault_deviation_against_twin():
     # a twin sampled at other times is a ReportError naming the twin (a one-line CLI error)
     twin['t'] = twin['t'] + 1e-4
     twin['meta'] = dict(twin.get('meta') or {}, label='the_twin')
-    with pytest.raises(R.ReportError, match='the_twin: the twin run has other sample times'):
+    # (matched by name: test_named_fields re-imports the reporting modules, so the class
+    # object may be a newer one than R's)
+    with pytest.raises(Exception, match='the_twin: the twin run has other sample times') as e:
         R.fault_deviation(run, twin, 1.0)
+    assert type(e.value).__name__ == 'ReportError'
 
 
 def _relabel(src, dst, frame):

@@ -106,6 +106,7 @@ import numpy as np
 from imftc_common.checks import finite_number, positive
 from imftc_common.motor_params import MotorCoeffs, MotorParams
 from imftc_control import iolc_kernel as K
+from imftc_control.iolc_kernel import limit_voltage  # noqa: F401  (the one definition)
 
 _BUILDUP_BANDWIDTH = 500.0  # 1/s, current-loop bandwidth of the flux-build-up law
 _BUILDUP_FLUX_FACTOR = 4.0  # build-up flux target >= 4 phi_min
@@ -150,19 +151,6 @@ class IOLCParams:
             else:
                 out.append((2.0 * lam, lam * lam, 0.0))
         return tuple(out)
-
-
-def limit_voltage(ua: float, ub: float, Vmax: float):
-    """Scale (ua, ub) onto the circle |u| = Vmax, keeping its angle (SVPWM linear range).
-
-    Returns (ua, ub, saturated). One definition for the IOLC and for the controller's total
-    (IOLC + eq. 43) voltage.
-    """
-    mag2 = ua * ua + ub * ub
-    if mag2 > Vmax * Vmax:
-        s = Vmax / math.sqrt(mag2)
-        return ua * s, ub * s, True
-    return ua, ub, False
 
 
 def lie_derivatives(c: MotorCoeffs, i_sa, i_sb, phi_ra, phi_rb, omega, T_L=0.0):

@@ -21,6 +21,20 @@ S_ZPHI, S_ZW = range(2)          # st[]: integrator states
 O_UA, O_UB, O_SAT = range(3)     # out[]: voltage, saturated (0/1)
 
 
+@njit('Tuple((f8, f8, b1))(f8, f8, f8)', cache=True)
+def limit_voltage(ua, ub, Vmax):
+    """Scale (ua, ub) onto the circle |u| = Vmax, keeping its angle (SVPWM linear range).
+
+    Returns (ua, ub, saturated). One definition for the IOLC law below, IOLC.step's build-up
+    and the controller's total (IOLC + eq. 43) voltage (imftc_control.iolc re-exports it).
+    """
+    mag2 = ua * ua + ub * ub
+    if mag2 > Vmax * Vmax:
+        s = Vmax / math.sqrt(mag2)
+        return ua * s, ub * s, True
+    return ua, ub, False
+
+
 @njit('void(f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8[::1], f8[::1], f8[::1])',
       cache=True)
 def iolc_law(i_a, i_b, pa, pb, w, w_ref, dw_ref, ddw_ref, phr, dphr, ddphr, y1, c, st, out):
@@ -65,13 +79,7 @@ def iolc_law(i_a, i_b, pa, pb, w, w_ref, dw_ref, ddw_ref, phr, dphr, ddphr, y1, 
         ct = math.cos(th)
         s_t = math.sin(th)
         ua, ub = ct * ua - s_t * ub, s_t * ua + ct * ub
-    Vmax = c[C_VMAX]
-    mag2 = ua * ua + ub * ub                 # iolc.limit_voltage
-    sat = mag2 > Vmax * Vmax
-    if sat:
-        s = Vmax / math.sqrt(mag2)
-        ua = ua * s
-        ub = ub * s
+    ua, ub, sat = limit_voltage(ua, ub, c[C_VMAX])
     if c[C_INTEGRAL] != 0.0:
         Ts = c[C_TS]
         if sat:

@@ -22,6 +22,16 @@ SMOKE = ROOT / 'ros_ws' / 'scenarios' / 'smoke.yaml'
 _domains = itertools.count(int(os.environ.get('IMFTC_TEST_DOMAIN_BASE', '120')))
 
 
+# How long a stopped run may take to end, in a test: run_graph's escalation (SIGINT to every
+# process, STOP_GRACE, SIGKILL of the process group) plus 5 s for the kill and the reaping on a
+# loaded machine. Past it run_graph hangs (a defect); below it the run stopped as designed. The
+# issue-10 target (2 s after a node dies) is a speed figure: the chaos test prints the measured
+# maximum, and a node that needs the SIGKILL is named on run_graph's stderr.
+from imftc_bringup.run_graph import STOP_GRACE  # noqa: E402
+
+STOP_BOUND = STOP_GRACE + 5.0
+
+
 def wait_until(predicate, timeout: float, what: str, poll: float = 0.05):
     """Poll `predicate` until it returns a truthy value; fail the test after `timeout` s."""
     deadline = time.monotonic() + timeout

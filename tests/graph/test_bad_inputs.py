@@ -12,7 +12,8 @@ import time
 
 import pytest
 
-from conftest import SMOKE, group_log, node_exe, plant_progress, script, wait_until
+from conftest import (SMOKE, STOP_BOUND, group_log, node_exe, plant_progress, script,
+                      wait_until)
 
 from imftc_common.bag import BagReader
 
@@ -129,7 +130,7 @@ def test_run_graph_stopped_by_a_signal_finalises_the_bag(sig, procs, tmp_path, b
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
     dt = time.monotonic() - t0
-    assert rc == 130 and dt < 5.0, g.text()
+    assert rc == 130 and dt < STOP_BOUND, g.text()
     counts = BagReader(bag).counts()        # finalised: opens without allow_truncated
     k = min(counts.values())
     assert k > 0

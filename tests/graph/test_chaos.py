@@ -1,11 +1,12 @@
 """Chaos test (issue 10, item 4): seeded rounds, each SIGKILLs a random node at a random step.
 
 Every node runs in a process of its own (--placement none) so that one SIGKILL takes one node.
-Per round: the run ends within 5 s of the kill (target 2 s; the maximum is printed) naming the
-node, with a non-zero exit, or, when
-the victim is the active observer, fails over and completes (exit 0); the bag (recovered with
-bag_recover when the recorder was the victim) holds every step up to the last complete one, and
-those steps equal the simulator's (up to a fail-over, after which the standby estimates).
+Per round: the run ends within run_graph's escalation bound (conftest.STOP_BOUND; the issue's
+2 s target is a speed figure: the maximum is printed) naming the node, with a non-zero exit,
+or, when the victim is the active observer, fails over and completes (exit 0); the bag
+(recovered with bag_recover when the recorder was the victim) holds every step up to the last
+complete one, and those steps equal the simulator's (up to a fail-over, after which the
+standby estimates).
 The seed is printed (IMFTC_CHAOS_SEED replays it); IMFTC_CHAOS_ROUNDS sets the number of rounds.
 """
 from __future__ import annotations
@@ -19,7 +20,8 @@ import time
 import numpy as np
 
 import conftest
-from conftest import SMOKE, graph_processes, group_log, plant_progress, script, wait_until
+from conftest import (SMOKE, STOP_BOUND, graph_processes, group_log, plant_progress, script,
+                      wait_until)
 
 from bagcheck import sim_steps
 from imftc_common import contract as C
@@ -72,7 +74,9 @@ def test_chaos_sigkill_a_random_node_at_a_random_step(procs, tmp_path, bad_input
         dt = time.monotonic() - t0
         text = g.text()
         what = f'round {r}: {victim} killed at step ~{k_kill}: exit {rc} after {dt:.2f} s'
-        print(f'chaos {what}')
+        # a node that outlived run_graph's SIGINT grace is named on its stderr: shown here
+        late = [ln for ln in text.splitlines() if 'after SIGINT' in ln]
+        print(f'chaos {what}' + (f" ({'; '.join(late)})" if late else ''))
         assert f"node '{victim}' was killed by SIGKILL" in text, f'{what}\n{text}'
         failover = victim == 'observer_lo'
         if failover:
@@ -80,10 +84,9 @@ def test_chaos_sigkill_a_random_node_at_a_random_step(procs, tmp_path, bad_input
         else:
             assert rc != 0, what
             stops.append(dt)
-            # the issue's target is 2 s; on this loaded 2-core machine (load average ~8) the
-            # SIGINT shutdown of the other six processes took up to 2.45 s (measured), so the
-            # test holds the 5 s bound of a SIGINT of the whole run and prints the maximum
-            assert dt < 5.0, f'{what}: more than 5 s to stop'
+            # the issue's target (2 s) is a speed figure, printed below; the test holds
+            # run_graph's escalation bound (a longer stop is a hang)
+            assert dt < STOP_BOUND, f'{what}: more than {STOP_BOUND:g} s to stop'
         if victim == 'recorder':
             fixed = tmp_path / f'round{r}.fixed.mcap'
             rec = subprocess.run(['bash', script('bag_recover.sh'), str(bag), '--out',

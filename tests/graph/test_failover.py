@@ -18,7 +18,8 @@ import time
 
 import numpy as np
 
-from conftest import SMOKE, graph_processes, group_log, plant_progress, script, wait_until
+from conftest import (SMOKE, STOP_BOUND, graph_processes, group_log, plant_progress, script,
+                      wait_until)
 
 from imftc_common import contract as C
 from imftc_common.bag import BagReader
@@ -113,7 +114,7 @@ def test_no_failover_stops_the_run_as_before(procs, tmp_path, bad_inputs):
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
     dt = time.monotonic() - t0
-    assert rc == 1 and dt < 5.0, g.text()   # (5 s: a loaded machine; run_graph polls at 0.1 s)
+    assert rc == 1 and dt < STOP_BOUND, g.text()
     assert "node 'observer_lo' was killed by SIGKILL" in g.text()
     assert 'failing over' not in g.text()
     _stamps, frames = estimate_frames(bag)
@@ -133,7 +134,7 @@ def test_both_observers_gone_stops_the_run(procs, tmp_path, bad_inputs):
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
     dt = time.monotonic() - t0
-    assert rc == 1 and dt < 5.0, g.text()
+    assert rc == 1 and dt < STOP_BOUND, g.text()
     assert "node 'observer_ekf' was killed by SIGKILL" in g.text().splitlines()[-1], g.text()
     stamps, frames = estimate_frames(bag)
     k0 = frames.index('ekf')

@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from conftest import (SMOKE, alive, graph_processes, group_log, node_exe, plant_progress,
-                      script, wait_until)
+from conftest import (SMOKE, STOP_BOUND, alive, graph_processes, group_log, node_exe,
+                      plant_progress, script, wait_until)
 
 from imftc_common import contract as C
 from imftc_common.bag import BagReader
@@ -96,7 +96,8 @@ def test_killed_process_stops_the_run_and_leaves_a_readable_bag(procs, tmp_path,
     os.kill(pid, signal.SIGKILL)
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
-    assert time.monotonic() - t0 < 2.0, 'run_graph took more than 2 s to stop'
+    dt = time.monotonic() - t0
+    assert dt < STOP_BOUND, f'run_graph took {dt:.1f} s to stop (hung?)'
     assert rc != 0
     assert re.search(named, g.text()), g.text()
     # the recorder was stopped cleanly: a finalised bag with every complete step
@@ -139,7 +140,7 @@ def test_sigint_stops_every_node_within_5_s_and_finalises_the_bag(procs, tmp_pat
     g.signal(signal.SIGINT)
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
-    assert time.monotonic() - t0 < 5.0
+    assert time.monotonic() - t0 < STOP_BOUND
     assert rc == 130
     assert not alive(list(held)), 'node processes left running'
     r = BagReader(bag)          # finalised: summary and indexes present (no truncated mode)

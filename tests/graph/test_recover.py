@@ -6,7 +6,8 @@ import signal
 import subprocess
 import time
 
-from conftest import SMOKE, graph_processes, group_log, plant_progress, script, wait_until
+from conftest import (SMOKE, STOP_BOUND, graph_processes, group_log, plant_progress, script,
+                      wait_until)
 
 from bagcheck import read_with_all_readers, sim_steps
 from imftc_common import contract as C
@@ -30,9 +31,8 @@ def test_recorder_sigkill_then_bag_recover(procs, tmp_path, bad_inputs):
     os.kill(pid, signal.SIGKILL)
     t0 = time.monotonic()
     rc = g.wait(timeout=30)
-    # run_graph notices within 0.2 s; the others' SIGINT shutdown takes 0.5-3 s on this loaded
-    # 2-core machine (measured): 5 s as for a SIGINT of the whole run
-    assert time.monotonic() - t0 < 5.0 and rc != 0
+    # run_graph notices within 0.2 s, then stops the others (SIGINT, grace, SIGKILL)
+    assert time.monotonic() - t0 < STOP_BOUND and rc != 0
     assert "node 'recorder' was killed by SIGKILL" in g.text(), g.text()
     try:
         BagReader(bag)

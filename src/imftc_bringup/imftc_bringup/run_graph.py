@@ -24,7 +24,8 @@ the first other registered observer (lo <-> ekf; mras -> ekf); any further obser
 fail-over off. Once both are gone, the run stops as without fail-over.
 
 Every process it started is stopped by it (normal end, failure, Ctrl-C, SIGTERM: SIGINT, 5 s
-grace, SIGKILL of the process group). A process that dies is noticed within 0.1 s: the run stops
+grace (STOP_GRACE), SIGKILL of the process group; a process still running after the grace is
+named on stderr). A process that dies is noticed within 0.1 s: the run stops
 and the error names the nodes it held. Exit codes: 0 done, 1 a node failed, 2 bad arguments,
 130 interrupted.
 """
@@ -292,7 +293,15 @@ class LogWatch:
                     print(line, file=sys.stderr, flush=True)
 
 
-def stop_all(groups, grace: float = 5.0) -> None:
+# SIGINT, then this grace, then SIGKILL of the process group: the bound of every stop
+# (tests/conftest.py STOP_BOUND is derived from it)
+STOP_GRACE = 5.0
+
+
+def stop_all(groups, grace: float = STOP_GRACE) -> list:
+    """Stop every group: SIGINT, `grace` seconds, SIGKILL. Returns the descriptions of the
+    groups that were still running at the end of the grace (and were killed): named on stderr,
+    because a node that ignores SIGINT is a defect to find, not a slow machine to hide."""
     for g in groups:
         if g.poll() is None:
             g.signal(signal.SIGINT)
@@ -300,6 +309,10 @@ def stop_all(groups, grace: float = 5.0) -> None:
     for g in groups:
         while g.poll() is None and time.monotonic() < deadline:
             time.sleep(0.02)
+    killed = [g.describe() for g in groups if g.poll() is None]
+    if killed:
+        print(f"run_graph: {', '.join(killed)} still running {grace:g} s after SIGINT: "
+              'SIGKILL', file=sys.stderr, flush=True)
     for g in groups:
         g.signal(signal.SIGKILL)   # the whole group, stragglers included
         if g.proc is not None:
@@ -307,6 +320,7 @@ def stop_all(groups, grace: float = 5.0) -> None:
                 g.proc.wait(timeout=grace)
             except subprocess.TimeoutExpired:
                 pass
+    return killed
 
 
 def exit_text(rc: int) -> str:

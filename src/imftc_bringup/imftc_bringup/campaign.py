@@ -310,12 +310,34 @@ def without_faults(data: dict) -> dict:
 # ---------------------------------------------------------------------------------------------
 # One run (a Dask task): simulator -> report metrics, never raises
 # ---------------------------------------------------------------------------------------------
-def run_task(task, out_dir: str, keep_bags: bool = False, twin_omega=None):
-    """Run one task; returns its row (status ok | diverged | rejected | error)."""
+def _run_with_bag(task, scn, out_dir: str):
+    """Simulate with the run's bag written to out_dir/bags/<key>.mcap; the run dict read from
+    the payloads in memory (no second read of the file)."""
     from imftc_common import contract as C
-    from imftc_bringup.scenario import ScenarioError, parse
+    from imftc_common.bag import BagWriter
+    from imftc_common.steps import StepWriter
     from imftc_bringup import report as R
     from imftc_bringup.sim import simulate
+    payloads = {t.name: [] for t in C.ALL_TOPICS}
+    appenders = [payloads[t.name].append for t in C.ALL_TOPICS]
+    bags = pathlib.Path(out_dir) / 'bags'
+    bags.mkdir(parents=True, exist_ok=True)
+    with BagWriter(str(bags / f"{task['key']}.mcap"), overwrite=True) as writer:
+        sw = StepWriter(writer, scn.run.Ts_ns, scenario=scn)
+
+        def sink(k, step):
+            for add, p in zip(appenders, step):
+                add(p)
+            sw.add_step(k, step)
+        simulate(scn, task['observer'], task['ftc'], sink=sink)
+    return R.load_run(f"{task['key']}.mcap", label=task['key'], payloads=payloads)
+
+
+def run_task(task, out_dir: str, keep_bags: bool = False, twin_omega=None):
+    """Run one task; returns its row (status ok | diverged | rejected | error)."""
+    from imftc_bringup.scenario import ScenarioError, parse
+    from imftc_bringup import report as R
+    from imftc_bringup.sim import record
     t0 = time.perf_counter()
     row = {'key': task['key'], 'point': task['point'], 'observer': task['observer'],
            'ftc': task['ftc'], 'twin': task['twin'], 'status': 'ok', 'message': ''}
@@ -326,28 +348,13 @@ def run_task(task, out_dir: str, keep_bags: bool = False, twin_omega=None):
         row.update(status='rejected', message=str(e))
         return _finish(row, t0)
     try:
-        payloads = {t.name: [] for t in C.ALL_TOPICS}
-        appenders = [payloads[t.name].append for t in C.ALL_TOPICS]
-        writer = None
-        if keep_bags:
-            from imftc_common.bag import BagWriter
-            from imftc_common.steps import StepWriter
-            bags = pathlib.Path(out_dir) / 'bags'
-            bags.mkdir(parents=True, exist_ok=True)
-            writer = BagWriter(str(bags / f"{task['key']}.mcap"), overwrite=True)
-            sw = StepWriter(writer, scn.run.Ts_ns, scenario=scn)
-
-        def sink(k, step):
-            for add, p in zip(appenders, step):
-                add(p)
-            if writer is not None:
-                sw.add_step(k, step)
         with np.errstate(all='ignore'):
-            simulate(scn, task['observer'], task['ftc'], sink=sink)
-        if writer is not None:
-            writer.close()
-        run = R.load_run(f"{task['key']}.mcap", label=task['key'], payloads=payloads)
-        del payloads
+            if keep_bags:
+                run = _run_with_bag(task, scn, out_dir)
+            else:   # the values as the bag would give them, without encoding and decoding
+                from imftc_bringup.reporting.decode import run_from_values
+                run = run_from_values(record(scn, task['observer'], task['ftc']),
+                                      task['observer'], label=task['key'])
         onset = None if task['twin'] else R.fault_onset(run)
         twin = None
         if twin_omega is not None:   # the twin's speed on the same sample grid

@@ -1,7 +1,8 @@
 """Monolithic reference simulator: every stage of the graph stepped in one loop (the oracle).
 
 It runs the very stage objects the nodes wrap (imftc_*/stages.py) in the lockstep order of the
-graph, for k = 0..N:
+graph, for k = 0..N (through the stages' kernels in one compiled loop, fused.py, when every stage
+has one; else through their Python step()):
 
     state(k) -> [EV: load(k), ev_state(k), reference(k)]
              -> [injector: measured(k), truth(k)]
@@ -48,21 +49,96 @@ class Encoders:
         return tuple(enc.encode(stamp, values[name]) for name, enc in self.encs)
 
 
-def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, progress=None,
-             n_steps=None, tap=None):
-    """Run the closed loop. `sink(k, payloads)` receives the encoded step (None: no encoding);
-    `tap(k, values)` the same step unencoded (topic name -> field values, '/clock' excepted).
+LOOPS = ('auto', 'fused', 'stages')
 
+
+def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, progress=None,
+             n_steps=None, tap=None, loop: str = 'auto'):
+    """Run the closed loop. `sink(k, payloads)` receives the encoded step (None: no encoding);
+    `tap(k, values)` the same step unencoded (topic name -> field values).
+
+    loop: 'fused' runs the stages' kernels in one compiled loop (fused.py), 'stages' calls
+    each stage's Python step (what a node does per message), 'auto' the fused loop when every
+    stage has a kernel. The values are bitwise the same (tests/unit/test_fused.py).
     Returns the number of steps run (N+1 samples, k = 0..N).
     """
-    plant, evs, inj, obs, ctl = build_stages(scn, observer, ftc_enabled)
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {', '.join(LOOPS)}, not {loop!r}")
+    from imftc_bringup import fused
+    stages = build_stages(scn, observer, ftc_enabled)
     N = scn.run.n_steps if n_steps is None else n_steps
-    Ts_ns = scn.run.Ts_ns
+    use_fused = loop == 'fused' or loop == 'auto' and fused.available(stages)
+    if use_fused and not fused.available(stages):
+        raise ValueError(f'loop fused: a stage of this run has no kernel (observer {observer})')
+    run = _run_fused if use_fused else _run_stages
+    return run(stages, N, scn.run.Ts_ns, sink, tap, _Progress(progress, N))
+
+
+def record(scn, observer: str = 'ekf', ftc_enabled: bool = True, loop: str = 'auto'):
+    """The values of a whole run without encoding them (a campaign's run): {topic name:
+    (N+1, fields) float64 array in the contract's order} and 't' [s] as a bag's stamps give it
+    (k Ts_ns / 1e9), i.e. what report's load_run decodes from the run's bag, bit for bit."""
+    import numpy as np
+    N = scn.run.n_steps
+    out = {t.name: np.empty((N + 1, len(t.fields))) for t in C.ALL_TOPICS if t is not C.CLOCK}
+
+    def rows(k0, arrays):
+        for name, a in arrays.items():
+            out[name][k0:k0 + len(a)] = a
+
+    def tap(k, values):
+        for name, a in out.items():
+            a[k] = values[name]
+    stages = build_stages(scn, observer, ftc_enabled)
+    from imftc_bringup import fused
+    if loop == 'fused' or loop == 'auto' and fused.available(stages):
+        fused.run(stages, N, rows)
+    else:
+        _run_stages(stages, N, scn.run.Ts_ns, None, tap, _Progress(None, N))
+    out['t'] = np.arange(N + 1, dtype=np.int64) * scn.run.Ts_ns / C.NS_PER_S
+    return out
+
+
+class _Progress:
+    """progress(k, N, wall seconds) at most every 2 s (None: never)."""
+
+    def __init__(self, fn, N: int):
+        self.fn, self.N = fn, N
+        self.t0 = time.perf_counter()
+        self.next = self.t0 + 2.0
+
+    def __call__(self, k: int) -> None:
+        if self.fn is not None:
+            now = time.perf_counter()
+            if now >= self.next:
+                self.next = now + 2.0
+                self.fn(k, self.N, now - self.t0)
+
+
+def _run_fused(stages, N, Ts_ns, sink, tap, progress):
+    from imftc_bringup import fused
+    enc = Encoders(stages[3].name) if sink is not None else None
+    rows = None
+    if enc is not None or tap is not None:
+        def rows(k0, arrays):
+            cols = [(name, a.tolist()) for name, a in arrays.items()]
+            for j in range(len(cols[0][1])):
+                values = {C.CLOCK.name: ()}
+                for name, v in cols:
+                    values[name] = tuple(v[j])
+                k = k0 + j
+                if enc is not None:
+                    sink(k, enc.encode_step(k * Ts_ns, values))
+                if tap is not None:
+                    tap(k, values)
+    return fused.run(stages, N, rows, progress=progress)
+
+
+def _run_stages(stages, N, Ts_ns, sink, tap, progress):
+    plant, evs, inj, obs, ctl = stages
     enc = Encoders(obs.name) if sink is not None else None
     volt = (0.0, 0.0, 0.0)
     ftc = (0.0,) * len(C.FTC.fields)
-    t_wall = time.perf_counter()
-    next_report = t_wall + 2.0
     for k in range(N + 1):
         state = plant.state_values()
         load_, ev, ref = evs.step(k, state)
@@ -81,11 +157,8 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
                 tap(k, values)
         if k < N:
             plant.advance(k, volt[_U_A], volt[_U_B], load_[_T_L])
-        if progress is not None and (k & 1023) == 0:
-            now = time.perf_counter()
-            if now >= next_report:
-                next_report = now + 2.0
-                progress(k, N, now - t_wall)
+        if (k & 1023) == 0:
+            progress(k)
     return N + 1
 
 
@@ -96,6 +169,8 @@ def main(argv=None) -> int:
     ap.add_argument('--no-ftc', action='store_true', help='disable fault-tolerant compensation')
     ap.add_argument('--out', required=True, help='output MCAP file')
     ap.add_argument('--quiet', action='store_true')
+    ap.add_argument('--loop', choices=LOOPS, default='auto',
+                    help='fused (compiled loop), stages (Python stage loop), auto (default)')
     a = ap.parse_args(argv)
     from imftc_observers.registry import name_error
     err = name_error(a.observer)
@@ -115,10 +190,16 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     from imftc_common.steps import StepWriter
+    if a.loop == 'fused':
+        from imftc_bringup import fused
+        if not fused.available(build_stages(scn, a.observer, not a.no_ftc)):
+            print(f'sim: --loop fused: a stage of this run has no kernel (observer '
+                  f'{a.observer})', file=sys.stderr)
+            return 2
     with BagWriter(a.out, overwrite=True) as w:
         sw = StepWriter(w, scn.run.Ts_ns, scenario=scn)
         n = simulate(scn, a.observer, not a.no_ftc, sink=sw.add_step,
-                     progress=None if a.quiet else progress)
+                     progress=None if a.quiet else progress, loop=a.loop)
     dt = time.perf_counter() - t0
     if not a.quiet:
         print(f'sim: {n} steps in {dt:.1f} s ({n / dt:.0f} steps/s) -> {a.out}', flush=True)

@@ -44,6 +44,11 @@ Fast paths: with no active fault the inputs are returned unchanged (bitwise); wi
 ``'alpha_beta'`` harmonics active the result is ``(i_alpha + F_hs1, i_beta + F_hs2)`` computed
 directly (identical to the general chain up to ~1 ulp rounding of the Clarke round trip).
 
+The chain runs compiled (:mod:`.faults_kernel`, numba): what the faults active on an interval
+between fault boundaries do is compiled once into a plan (``_Plan``), where gains and offsets
+are the per-phase coefficients of steps 1-2 and every other fault type adds operations, one
+kernel branch per operation code (``faults_kernel.OP_*``), run in chain order.
+
 A fault is active for ``start <= t < end`` (``end`` may be ``math.inf``). Frequencies are the
 total pulsation frequency in Hz (the paper's ``omega_i = 2 pi (f_i + f_a)``, eq. 9, i.e. the
 caller folds ``f_a`` into ``frequency_hz``); a negative frequency is allowed (it reverses the
@@ -51,7 +56,6 @@ rotation sense of the (sin, cos) pair).
 """
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -60,7 +64,7 @@ from typing import ClassVar, Optional, Sequence, Tuple
 import numpy as np
 
 from imftc_common.checks import finite_number
-from .motor import clarke, inverse_clarke
+from . import faults_kernel as K
 
 TWO_PI = 2.0 * math.pi
 
@@ -132,10 +136,13 @@ class _PlanBuilder:
         self.phase = False                 # a per-phase fault is active
         self.gain = [1.0, 1.0, 1.0]
         self.offset = [0.0, 0.0, 0.0]
-        self.ph_harm = [[], [], []]
-        self.noise = []                    # (phase, std), in list order
-        self.override = []                 # (phase, fault index, value or None), list order
+        self.ops = []                      # (code, phase, fault index, p0, p1, p2), list order
         self.stuck_ids = set()             # stuck faults frozen at their first active output
+
+    def op(self, code: int, j: int, i: int, *params: float) -> None:
+        """A chain operation (faults_kernel.OP_*) of fault i on phase j."""
+        self.phase = True
+        self.ops.append((code, j, i) + params + (0.0,) * (3 - len(params)))
 
 
 @dataclass(frozen=True)
@@ -198,8 +205,8 @@ class HarmonicFault(SensorFault):
         if self.channel == 'alpha_beta':
             plan.ab.extend(terms)
         else:
-            plan.phase = True
-            plan.ph_harm[self._j].extend(terms)
+            for term in terms:
+                plan.op(K.OP_HARMONIC, self._j, i, *term)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -250,10 +257,11 @@ class StuckFault(SensorFault):
             _check_finite(self.value, f'{prefix}.value')
 
     def add_to(self, plan, i):
-        plan.phase = True
-        plan.override.append((self._j, i, self.value))
         if self.value is None:
+            plan.op(K.OP_HOLD, self._j, i)
             plan.stuck_ids.add(i)
+        else:
+            plan.op(K.OP_SET, self._j, i, self.value)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -263,8 +271,7 @@ class DropoutFault(SensorFault):
     type: ClassVar[str] = 'dropout'
 
     def add_to(self, plan, i):
-        plan.phase = True
-        plan.override.append((self._j, i, 0.0))
+        plan.op(K.OP_SET, self._j, i, 0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -282,8 +289,7 @@ class NoiseFault(SensorFault):
             raise ValueError(f'{prefix}.std: must be >= 0, got {self.std!r}')
 
     def add_to(self, plan, i):
-        plan.phase = True
-        plan.noise.append((self._j, self.std))
+        plan.op(K.OP_NOISE, self._j, i, self.std)
 
 
 # The sensor fault types, registered once (type name -> class): the YAML parser, the scenario
@@ -366,15 +372,19 @@ def exosystem_state(components: Sequence[HarmonicComponent], t: float) -> np.nda
 # --------------------------------------------------------------------------------------------
 # Sensor fault injector
 # --------------------------------------------------------------------------------------------
-_NOISE_BLOCK = 1024
+# The noise comes in blocks of standard normals drawn from the injector's generator. A
+# Generator's stream does not depend on how it is cut into calls (standard_normal(n) gives the
+# n values of n scalar draws: ziggurat on 64-bit words, nothing carried between calls;
+# tests/unit/test_faults.py), so the block size changes no value, only how often the kernel
+# returns to Python for a refill (EV_NOISE): paper.yaml's 3 noisy phases draw 300,003 values.
+_NOISE_BLOCK = 1 << 16
 _ZERO_ERR = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 class _Plan:
     """Pre-digested set of faults active on one interval between fault boundaries."""
 
-    __slots__ = ('n_active', 'ab', 'phase', 'gain', 'offset', 'ph_harm', 'noise', 'override',
-                 'stuck_ids')
+    __slots__ = ('n_active', 'ab', 'phase', 'gain', 'offset', 'ops', 'stuck_ids')
 
     def __init__(self, faults, active_ids):
         p = _PlanBuilder()
@@ -385,20 +395,20 @@ class _Plan:
         self.phase = p.phase
         self.gain = tuple(p.gain)
         self.offset = tuple(p.offset)
-        self.ph_harm = tuple(tuple(h) for h in p.ph_harm)
-        self.noise = tuple(p.noise)
-        self.override = tuple(p.override)
+        # steps 3-5 of the chain in order, fault-list order within a step (a stable sort)
+        self.ops = tuple(sorted(p.ops, key=lambda op: K.CHAIN_STEP[op[0]]))
         self.stuck_ids = frozenset(p.stuck_ids)
 
 
 class SensorFaultInjector:
     """Corrupts the measured stator current (paper eq. 6-7 plus per-phase sensor faults).
 
-    ``measure(t, i_alpha, i_beta)`` is the hot path (once per control sample). The chain and its
-    order are described in the module docstring. Deterministic: the noise comes from
-    ``numpy.random.default_rng(seed)`` owned here, drawn in blocks of 1024 and consumed one
-    value per active noise fault per call (list order); the same sequence of calls gives
-    bitwise-identical outputs. ``reset()`` restores the initial state (RNG and stuck memory).
+    ``measure(t, i_alpha, i_beta)`` runs the chain of the module docstring, compiled
+    (:func:`.faults_kernel.sensor_measure`; ``jit_args`` are its arrays, also the injector
+    stage's). Deterministic: the noise comes from ``numpy.random.default_rng(seed)`` owned
+    here, one value per active noise fault per call (list order), drawn in blocks
+    (``event``); the same sequence of calls gives bitwise-identical outputs. ``reset()``
+    restores the initial state (RNG and stuck memory).
     """
 
     def __init__(self, faults: Sequence[SensorFault] = (), seed: int = 0):
@@ -414,81 +424,41 @@ class SensorFaultInjector:
         self.seed = int(seed)
         bounds = sorted({f.start for f in faults} | {f.end for f in faults
                                                      if math.isfinite(f.end)})
-        self._bounds = bounds
         # One plan per interval [bounds[k-1], bounds[k]) (k = 0 .. len(bounds)); None if empty.
         plans = []
         for k in range(len(bounds) + 1):
             t_probe = bounds[k - 1] if k > 0 else -math.inf
             ids = [i for i, f in enumerate(faults) if f.start <= t_probe < f.end]
             plans.append(_Plan(faults, ids) if ids else None)
-        self._plans = plans
+        sf, si, self._max_noise = K.pack_sensor_plans(bounds, plans, len(faults))
+        # a refill keeps the unused tail (< max_noise values) and adds whole blocks
+        self._block = _NOISE_BLOCK
+        n_blocks = -(-self._max_noise // self._block)
+        noise = np.zeros(max(self._max_noise - 1, 0) + n_blocks * self._block)
+        self.jit_args = (sf, si, noise)
         self.reset()
 
     def reset(self) -> None:
         """Restore the initial state: fresh default_rng(seed), empty stuck memory."""
         self.rng = np.random.default_rng(self.seed)
-        self._nbuf = []
-        self._nidx = 0
-        self._stuck = {}          # fault index -> frozen phase value
-        self._plan = None
-        self._lo = math.inf       # forces _select() on the first call
-        self._hi = -math.inf
-        self._rec = None          # (t, i_alpha, i_beta, m_alpha, m_beta, errors)
+        K.reset_sensor(*self.jit_args[:2])
 
-    # -- internals ---------------------------------------------------------------------------
-    def _select(self, t: float) -> None:
-        """Pick the plan of the interval containing t (called only when t leaves [lo, hi))."""
-        if math.isnan(t):
+    def event(self, code: int) -> None:
+        """What the kernel asked for (faults_kernel.EV_*) before it can compute the sample:
+        more noise (the block refilled in place, unused values first), or a NaN time."""
+        if code == K.EV_NOISE:
+            _, si, buf = self.jit_args
+            i, n = int(si[K.SI_NIDX]), int(si[K.SI_NLEN])
+            buf[:n - i] = buf[i:n]
+            n -= i
+            while n < self._max_noise:
+                buf[n:n + self._block] = self.rng.standard_normal(self._block)
+                n += self._block
+            si[K.SI_NIDX], si[K.SI_NLEN] = 0, n
+        elif code == K.EV_NAN_TIME:
             raise ValueError('t: must not be NaN')
-        b = self._bounds
-        k = bisect.bisect_right(b, t)
-        self._lo = b[k - 1] if k > 0 else -math.inf
-        self._hi = b[k] if k < len(b) else math.inf
-        self._plan = self._plans[k]
-        keep = self._plan.stuck_ids if self._plan is not None else ()
-        for i in [i for i in self._stuck if i not in keep]:
-            del self._stuck[i]    # a stuck fault that ended forgets its frozen value
-
-    def _normal(self) -> float:
-        if self._nidx >= len(self._nbuf):
-            self._nbuf = self.rng.standard_normal(_NOISE_BLOCK).tolist()
-            self._nidx = 0
-        v = self._nbuf[self._nidx]
-        self._nidx += 1
-        return v
-
-    def _general(self, t, i_alpha, i_beta, plan):
-        f1 = f2 = 0.0
-        sin, cos = math.sin, math.cos
-        for w, amp, ph in plan.ab:          # paper eq. 7
-            arg = w * t + ph
-            f1 += amp * sin(arg)
-            f2 += amp * cos(arg)
-        if not plan.phase:                  # eq. 6 directly in alpha-beta
-            m_alpha = i_alpha + f1
-            m_beta = i_beta + f2
-            ha, hb, hc = inverse_clarke(f1, f2)
-            return m_alpha, m_beta, (m_alpha - i_alpha, m_beta - i_beta, ha, hb, hc)
-        x = inverse_clarke(i_alpha, i_beta)
-        h = inverse_clarke(f1, f2) if plan.ab else (0.0, 0.0, 0.0)
-        g, o = plan.gain, plan.offset
-        m = [g[0] * x[0] + o[0] + h[0], g[1] * x[1] + o[1] + h[1], g[2] * x[2] + o[2] + h[2]]
-        for j in range(3):
-            for w, amp, ph in plan.ph_harm[j]:
-                m[j] += amp * sin(w * t + ph)
-        for j, std in plan.noise:
-            m[j] += std * self._normal()
-        if plan.override:
-            stuck = self._stuck
-            for j, i, v in plan.override:   # list order: the last override wins
-                if v is None:               # stuck at the first active sample's output
-                    v = stuck.get(i)
-                    if v is None:
-                        v = stuck[i] = m[j]
-                m[j] = v
-        m_alpha, m_beta = clarke(m[0], m[1], m[2])
-        return m_alpha, m_beta, (m_alpha - i_alpha, m_beta - i_beta,
-                                 m[0] - x[0], m[1] - x[1], m[2] - x[2])
+        else:
+            raise RuntimeError(f'fault injector: unknown kernel event {code}')
 
     # -- public ------------------------------------------------------------------------------
     def measure(self, t: float, i_alpha: float, i_beta: float) -> Tuple[float, float]:
@@ -496,14 +466,14 @@ class SensorFaultInjector:
 
         With no active fault the inputs are returned unchanged (same objects, bitwise).
         """
-        if not (self._lo <= t < self._hi):
-            self._select(t)
-        plan = self._plan
-        if plan is None:
-            self._rec = (t, i_alpha, i_beta, i_alpha, i_beta, _ZERO_ERR)
+        sf, si, noise = self.jit_args
+        code = K.sensor_measure(t, i_alpha, i_beta, sf, si, noise)
+        while code:
+            self.event(code)
+            code = K.sensor_measure(t, i_alpha, i_beta, sf, si, noise)
+        if K.plan_field(si, K.PL_KIND) == K.KIND_NONE:
             return i_alpha, i_beta
-        m_alpha, m_beta, err = self._general(t, i_alpha, i_beta, plan)
-        self._rec = (t, i_alpha, i_beta, m_alpha, m_beta, err)
+        m_alpha, m_beta = sf[K.SF_MA:K.SF_MB + 1].tolist()
         return m_alpha, m_beta
 
     def last_error(self) -> Tuple[float, float, float, float, float]:
@@ -511,7 +481,8 @@ class SensorFaultInjector:
 
         Not in the paper; for recording ground truth. Zeros before the first call.
         """
-        return self._rec[5] if self._rec is not None else _ZERO_ERR
+        sf, si, _ = self.jit_args
+        return tuple(sf[K.SF_E:K.SF_E + 5].tolist()) if si[K.SI_REC] else _ZERO_ERR
 
     def truth(self, t: float, i_alpha: float, i_beta: float) -> dict:
         """Ground truth of the sensor corruption at t, for recording (not in the paper).
@@ -522,15 +493,15 @@ class SensorFaultInjector:
         Keys: 'i_alpha_meas', 'i_beta_meas', errors 'alpha', 'beta', 'a', 'b', 'c'
         (measured - true, A) and 'n_active' (number of active sensor faults).
         """
-        rec = self._rec
-        if rec is None or not (rec[0] == t and rec[1] == i_alpha and rec[2] == i_beta):
+        sf, si, _ = self.jit_args
+        if not (si[K.SI_REC] and sf[K.SF_T] == t and sf[K.SF_IA] == i_alpha
+                and sf[K.SF_IB] == i_beta):
             self.measure(t, i_alpha, i_beta)
-            rec = self._rec
-        e = rec[5]
-        plan = self._plan
-        return {'i_alpha_meas': rec[3], 'i_beta_meas': rec[4],
+        m_alpha, m_beta = sf[K.SF_MA:K.SF_MB + 1].tolist()
+        e = sf[K.SF_E:K.SF_E + 5].tolist()
+        return {'i_alpha_meas': m_alpha, 'i_beta_meas': m_beta,
                 'alpha': e[0], 'beta': e[1], 'a': e[2], 'b': e[3], 'c': e[4],
-                'n_active': plan.n_active if plan is not None else 0}
+                'n_active': K.plan_field(si, K.PL_NACT)}
 
     def active_faults(self, t: float) -> Tuple[int, ...]:
         """Indices of the faults active at t (start <= t < end)."""
@@ -557,7 +528,9 @@ class DynamicsFaultSource:
     """Fast evaluator of paper eq. 1's f_s = [f_s1, f_s2] (A/s) for a list of DynamicsFault.
 
     ``source(t)`` returns ``(f_s1, f_s2)``; (0.0, 0.0) when no fault is active. Same result as
-    :func:`dynamics_fault` (same summation order).
+    :func:`dynamics_fault` (same summation order), compiled
+    (:func:`.faults_kernel.dynamics_value` on ``jit_args``, also called by the plant's and
+    the injector's kernels).
     """
 
     def __init__(self, faults: Sequence[DynamicsFault] = ()):
@@ -567,41 +540,21 @@ class DynamicsFaultSource:
                 raise ValueError(f'faults[{i}]: must be a DynamicsFault, got {type(f).__name__}')
             f.validate(f'faults[{i}]')
         self.faults = faults
-        self._bounds = sorted({f.start for f in faults} | {f.end for f in faults
-                                                           if math.isfinite(f.end)})
-        self._sets = []
-        for k in range(len(self._bounds) + 1):
-            t_probe = self._bounds[k - 1] if k > 0 else -math.inf
-            # per active fault, its components, so the summation order equals dynamics_fault()
-            self._sets.append(tuple(
-                tuple((TWO_PI * c.frequency_hz, c.amplitude, c.phase) for c in f.components)
-                for f in faults if f.start <= t_probe < f.end))
-        self._lo = math.inf
-        self._hi = -math.inf
-        self._cur = ()
+        bounds = sorted({f.start for f in faults} | {f.end for f in faults
+                                                     if math.isfinite(f.end)})
+        sets = []
+        for k in range(len(bounds) + 1):
+            t_probe = bounds[k - 1] if k > 0 else -math.inf
+            sets.append([i for i, f in enumerate(faults) if f.start <= t_probe < f.end])
+        # per fault, its components, so the summation order equals dynamics_fault()
+        comps = [[(TWO_PI * c.frequency_hz, c.amplitude, c.phase) for c in f.components]
+                 for f in faults]
+        self.jit_args = K.pack_dynamics(bounds, sets, comps)
 
     def __call__(self, t: float) -> Tuple[float, float]:
-        if not (self._lo <= t < self._hi):
-            if math.isnan(t):
-                raise ValueError('t: must not be NaN')
-            b = self._bounds
-            k = bisect.bisect_right(b, t)
-            self._lo = b[k - 1] if k > 0 else -math.inf
-            self._hi = b[k] if k < len(b) else math.inf
-            self._cur = self._sets[k]
-        if not self._cur:
-            return 0.0, 0.0
-        f1 = f2 = 0.0
-        sin, cos = math.sin, math.cos
-        for comps in self._cur:
-            a = b = 0.0
-            for w, amp, ph in comps:
-                arg = w * t + ph
-                a += amp * sin(arg)
-                b += amp * cos(arg)
-            f1 += a
-            f2 += b
-        return f1, f2
+        if math.isnan(t):
+            raise ValueError('t: must not be NaN')
+        return K.dynamics_value(t, *self.jit_args)
 
 
 # --------------------------------------------------------------------------------------------

@@ -71,6 +71,13 @@ def rk4_step(c: MotorCoeffs, x, u_a, u_b, T_L, h, f_s1=0.0, f_s2=0.0):
     return out
 
 
+def check_model(params: MotorParams, n_sub) -> None:
+    """Raise ValueError naming the key: the motor parameters and the RK4 sub-step count."""
+    params.validate()
+    if not (isinstance(n_sub, int) and n_sub >= 1):
+        raise ValueError(f'plant.n_sub: must be an integer >= 1, got {n_sub!r}')
+
+
 class InductionMotor:
     """Stateful plant: integrates eq. 1-2 + mechanics over one sample period with RK4 sub-steps.
 
@@ -79,14 +86,13 @@ class InductionMotor:
     """
 
     def __init__(self, params: MotorParams, n_sub: int = 2, x0=None):
-        params.validate()
-        if not (isinstance(n_sub, int) and n_sub >= 1):
-            raise ValueError(f'plant.n_sub: must be an integer >= 1, got {n_sub!r}')
+        check_model(params, n_sub)
         self.params = params
         self.n_sub = n_sub
         self.x = [0.0] * N_STATE if x0 is None else [float(v) for v in x0]
         self._xa = np.array(self.x, dtype=float)     # the kernel's state (x is its list copy)
         self._x_seen = self.x
+        self._kb = np.empty(motor_kernel.SCRATCH_LEN)
         self._factors = (1.0, 1.0)
         self.coeffs = params.coefficients()
         self._cv = motor_kernel.coeff_vector(self.coeffs)
@@ -107,7 +113,7 @@ class InductionMotor:
         if self.x is not self._x_seen:      # x replaced from outside since the last step
             xa[:] = self.x
         motor_kernel.rk4_steps(xa, self._cv, u_a, u_b, T_L, Ts / self.n_sub, self.n_sub,
-                               f_s1, f_s2)
+                               f_s1, f_s2, self._kb)
         x = xa.tolist()
         self.x = self._x_seen = x
         return x

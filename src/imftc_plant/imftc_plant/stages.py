@@ -3,46 +3,67 @@
 A *stage* is exactly what one node computes for sample k, written once: the node wraps it in
 topics, the monolithic simulator calls it in a loop. Same code, same inputs, same order: the
 graph and the simulator give bitwise-equal results.
+
+Both stages run compiled kernels (motor_kernel.py, faults_kernel.py) on arrays created here
+once (``jit_args``); the fused closed loop calls the same kernels through ``jit_state`` /
+``jit_advance`` (plant) and ``jit_step`` / ``event`` (injector) on topic value arrays in the
+contract's field order (docs/performance.md).
 """
 from __future__ import annotations
 
+import numpy as np
+
 from imftc_common import contract as C
+from imftc_plant import faults_kernel as FK
+from imftc_plant import motor_kernel as MK
 from imftc_plant.faults import DynamicsFaultSource, SensorFaultInjector
-from imftc_plant.motor import InductionMotor
+from imftc_plant.motor import N_STATE, check_model
 
 _I_A, _I_B = C.MOTOR_STATE.idx.i_s_alpha, C.MOTOR_STATE.idx.i_s_beta
-# what state_values() / InjectorStage.step() build -> the contract's order
-_STATE = C.MOTOR_STATE.put('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega',
-                           'theta', 'torque_e', 'Rs', 'Rr')
-_MEAS = C.CURRENT_MEASURED.put('i_alpha', 'i_beta', 'i_zero')
-# SensorFaultInjector.last_error() is (e_alpha, e_beta, e_a, e_b, e_c) (faults.py)
-_TRUTH = C.FAULT_TRUTH.put('e_alpha', 'e_beta', 'e_a', 'e_b', 'e_c', 'f_s1', 'f_s2')
 
 
 class PlantStage:
-    """The induction motor (eq. 1-5) with time-varying Rs/Rr and the eq. 1 dynamics fault f_s."""
+    """The induction motor (eq. 1-5) with time-varying Rs/Rr and the eq. 1 dynamics fault f_s.
+
+    Rs, Rr take two values over a run (scenario ``parameter_change``: nominal, or scaled by
+    the factors for start <= t < end), so both coefficient rows are computed here, by
+    ``MotorParams.coefficients`` as before, and the kernel selects one per sample.
+    """
 
     def __init__(self, scn):
         self.Ts = scn.run.Ts
-        self.change = scn.parameter_change
-        self.motor = InductionMotor(scn.drive_model, scn.run.n_sub)
+        self.change = ch = scn.parameter_change
+        params, n_sub = scn.drive_model, scn.run.n_sub
+        check_model(params, n_sub)
+        rows = (params.coefficients(), params.coefficients(ch.Rs_factor, ch.Rr_factor))
+        pc = np.zeros(MK.PC_LEN)
+        pc[MK.PC_TS], pc[MK.PC_H] = self.Ts, self.Ts / n_sub
+        pc[MK.PC_START], pc[MK.PC_END] = ch.start, ch.end
+        pc[MK.PC_RS:MK.PC_RS + 2] = rows[0].Rs, rows[1].Rs
+        pc[MK.PC_RR:MK.PC_RR + 2] = rows[0].Rr, rows[1].Rr
+        pix = np.zeros(MK.PI_LEN, dtype=np.int64)
+        pix[MK.PI_NSUB] = n_sub
+        pix[MK.PI_U_A:] = MK.plant_positions(C)
+        cv = np.array([MK.coeff_vector(c) for c in rows])
+        self.x = np.zeros(N_STATE)            # the state vector of motor.py (STATE_NAMES)
         self.f_s = DynamicsFaultSource(scn.dynamics_faults)
+        self.jit_args = (self.x, pc, pix, cv, np.empty(MK.SCRATCH_LEN), *self.f_s.jit_args)
+        self.jit_state = MK.plant_state
+        self.jit_advance = MK.plant_advance
+        self._out = np.zeros(len(C.MOTOR_STATE.fields))
         self._set_factors(0.0)
 
     def _set_factors(self, t: float) -> None:
-        self.motor.set_resistance_factors(*self.change.factors(t))
+        MK.select_resistances(t, self.jit_args[1], self.jit_args[2])
 
     def state_values(self):
         """/motor/state values at t_k (contract.MOTOR_STATE.fields order)."""
-        x = self.motor.x
-        c = self.motor.coeffs
-        return _STATE((x[0], x[1], x[2], x[3], x[4], x[5], self.motor.torque_e(), c.Rs, c.Rr))
+        MK.plant_state(self._out, *self.jit_args)
+        return tuple(self._out.tolist())
 
     def advance(self, k: int, u_a: float, u_b: float, T_L: float) -> None:
         """Integrate from t_k to t_k+1 with voltage(k), load(k), Rs/Rr(t_k) and f_s(t_k) held."""
-        f1, f2 = self.f_s(k * self.Ts)
-        self.motor.step(u_a, u_b, T_L, self.Ts, f1, f2)
-        self._set_factors((k + 1) * self.Ts)
+        MK.plant_step(k, u_a, u_b, T_L, *self.jit_args)
 
 
 class InjectorStage:
@@ -52,13 +73,22 @@ class InjectorStage:
         self.Ts = scn.run.Ts
         self.inj = SensorFaultInjector(scn.sensor_faults, seed=scn.run.seed)
         self.f_s = DynamicsFaultSource(scn.dynamics_faults)
+        self.jit_args = (*self.inj.jit_args, *self.f_s.jit_args, FK.injector_positions(C),
+                         np.array([self.Ts]))
+        self.jit_step = FK.inject_step
+        self._meas = np.zeros(len(C.CURRENT_MEASURED.fields))
+        self._truth = np.zeros(len(C.FAULT_TRUTH.fields))
+
+    def event(self, code: int) -> None:
+        """A kernel event of sample k (faults_kernel.EV_*: a noise refill, a NaN time)."""
+        self.inj.event(code)
 
     def step(self, k: int, state):
         """From /motor/state(k): (/motor/current_measured values, /fault/truth values)."""
-        t = k * self.Ts
-        m_a, m_b = self.inj.measure(t, state[_I_A], state[_I_B])
-        f1, f2 = self.f_s(t)
-        err = self.inj.last_error()
-        # zero sequence of the three sensors: the true phase currents of the star-connected
-        # machine sum to zero, so (m_a + m_b + m_c)/3 is the mean of the sensor errors
-        return _MEAS((m_a, m_b, (err[2] + err[3] + err[4]) / 3.0)), _TRUTH(err + (f1, f2))
+        meas, truth, a = self._meas, self._truth, self.jit_args
+        i_a, i_b = state[_I_A], state[_I_B]
+        code = FK.inject(k, i_a, i_b, meas, truth, *a)
+        while code:
+            self.event(code)
+            code = FK.inject(k, i_a, i_b, meas, truth, *a)
+        return tuple(meas.tolist()), tuple(truth.tolist())

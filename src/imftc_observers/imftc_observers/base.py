@@ -51,7 +51,10 @@ import dataclasses
 import math
 from typing import Any, List, Mapping, Optional, Sequence, Tuple
 
+import numpy as np
+
 from imftc_common.checks import finite_number, is_finite_number, non_negative, positive
+from . import stage_kernel as _SK
 from .registry import observer_type
 
 ESTIMATE_NAMES = ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
@@ -119,7 +122,7 @@ class Observer(abc.ABC):
         return math.hypot(self.x_hat[2], self.x_hat[3])
 
 
-P_REGEN = 1.0   # W: estimated mechanical power below -P_REGEN counts as regenerating
+P_REGEN = _SK.P_REGEN   # W: estimated mechanical power below -P_REGEN counts as regenerating
 
 
 def resistance_step(kappa: float, e: complex, i_pred: complex, phi_pred: complex,
@@ -147,13 +150,11 @@ def resistance_step(kappa: float, e: complex, i_pred: complex, phi_pred: complex
     phase swung the true flux to 0.83-1.34 x its reference (rate 15 1/s); frozen, it stays
     within a few per cent. Resistance is thermal (minutes): holding it through a braking
     transient loses nothing.
+
+    Compiled: :func:`.stage_kernel.resistance_step` (the observers' kernels call it).
     """
-    if omega * c.k_T * (phi_pred.real * i_pred.imag - phi_pred.imag * i_pred.real) < -P_REGEN:
-        return kappa                  # regenerating: frozen (docstring)
-    g = c.a1 * i_pred + c.a2 * phi_pred
-    kappa += rate * (e.real * g.real + e.imag * g.imag) / (g.real * g.real + g.imag * g.imag
-                                                           + 100.0)
-    return lo if kappa < lo else hi if kappa > hi else kappa
+    return _SK.resistance_step(kappa, e.real, e.imag, i_pred.real, i_pred.imag, phi_pred.real,
+                               phi_pred.imag, omega, c.a1, c.a2, c.k_T, rate, lo, hi)
 
 
 def check_resistance_params(p, prefix: str) -> None:
@@ -163,6 +164,47 @@ def check_resistance_params(p, prefix: str) -> None:
     if not (is_finite_number(lo) and 0 < lo <= 1):
         raise ValueError(f'{prefix}.r_factor_min: must be in (0, 1], got {lo!r}')
     finite_number(hi, f'{prefix}.r_factor_max', '>= 1', lambda v: v >= 1)
+
+
+def resistance_vector(p, c, Ts: float, nominal) -> np.ndarray:
+    """The observers' auxiliary kernel array (stage_kernel R_* layout): kappa = 1, not held,
+    step 0, the adaptation of params ``p`` (gamma_r, clamp) on the NOMINAL coefficients ``c``
+    and the ``nominal`` values of the constants that scale with kappa. Not in the paper."""
+    r = np.zeros(_SK.R_LEN)
+    r[_SK.R_KAPPA] = 1.0
+    r[_SK.R_ADAPT] = 1.0 if p.gamma_r > 0 else 0.0
+    r[_SK.R_RATE] = p.gamma_r * abs(c.a1) * Ts
+    r[_SK.R_LO], r[_SK.R_HI] = p.r_factor_min, p.r_factor_max
+    r[_SK.R_A1], r[_SK.R_A2], r[_SK.R_KT] = c.a1, c.a2, c.k_T
+    r[_SK.R_N0:_SK.R_N0 + len(nominal)] = nominal
+    return r
+
+
+class KernelObserver(Observer):
+    """An observer whose step is a compiled kernel (stage_kernel): its counters and its
+    resistance factor live in the kernel's auxiliary array ``_r`` (resistance_vector), so the
+    observer stage's kernel and this object see one state. Not in the paper."""
+
+    _r: np.ndarray
+
+    @property
+    def hold_resistance(self) -> bool:
+        """True: the resistance factor holds its value (Observer.hold_resistance)."""
+        return bool(self._r[_SK.R_HOLD] != 0.0)
+
+    @hold_resistance.setter
+    def hold_resistance(self, v: bool) -> None:
+        self._r[_SK.R_HOLD] = 1.0 if v else 0.0
+
+    @property
+    def k(self) -> int:
+        """Number of step calls since construction/reset."""
+        return int(self._r[_SK.R_K])
+
+    @property
+    def r_factor(self) -> float:
+        """Resistance factor kappa (plant Rs, Rr taken as kappa x nominal)."""
+        return float(self._r[_SK.R_KAPPA])
 
 
 def check_state(x_hat: Sequence[float], who: str) -> List[float]:

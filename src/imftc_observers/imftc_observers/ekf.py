@@ -47,7 +47,8 @@ import numpy as np
 
 from imftc_common.checks import finite_number, is_finite_number
 from . import ekf_kernel as K
-from .base import Observer, check_resistance_params, check_state, resistance_step
+from . import stage_kernel as SK
+from .base import KernelObserver, check_resistance_params, check_state, resistance_vector
 from .registry import ObserverType
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
@@ -167,7 +168,7 @@ def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
     return xn, (M11, M12, M21, M22), (di, dp)
 
 
-class ExtendedKalmanFilter(Observer):
+class ExtendedKalmanFilter(KernelObserver):
     """EKF on [i_s, phi_r, omega] with current measurements (paper eq. 35-37; eq. 38 dropped)."""
 
     name = 'ekf'
@@ -198,21 +199,42 @@ class ExtendedKalmanFilter(Observer):
         kc[K.C_R2] = self._r2
         kc[K.C_PHIMIN2] = p.phi_min * p.phi_min
         self._kc = kc
-        self._adapt_r = p.gamma_r > 0
-        self._r_rate = p.gamma_r * abs(c.a1) * h
-        self._nom = (c.a1, c.a4, c.a5)
-        self.r_factor = 1.0
-        self.P = np.diag(np.asarray(p.p0, dtype=float))
+        # resistance-factor adaptation (stage_kernel's r vector): a1, a4, a5 scale with kappa
+        self._r = resistance_vector(p, c, h, (c.a1, c.a4, c.a5))
+        self._P = np.diag(np.asarray(p.p0, dtype=float))
+        # the kernel's arguments after the stage's (stage_kernel.*_stage_step)
+        self.jit_arrays = (self._x, self._P, self._Q, self._kc, self._F, self._T, self._r,
+                           self._out)
         self._set_state(check_state([0.0] * 5 if x0 is None else x0, 'observer.ekf'))
 
+    # -- the public attributes, read from the kernel's arrays (new objects on every read) ---
+    x_hat = property(lambda self: self._x.tolist(),
+                     doc='posterior [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]')
+    i_pred = property(lambda self: (float(self._out[K.O_I1R]), float(self._out[K.O_I1I])),
+                      doc='a-priori stator current at t_k')
+    innovation = property(lambda self: (float(self._out[K.O_NA]), float(self._out[K.O_NB])),
+                          doc='y_k - i_pred')
+    nis = property(lambda self: float(self._out[K.O_NIS]),
+                   doc='normalised innovation squared nu^T S^-1 nu')
+
+    @property
+    def S(self):
+        """Innovation covariance ((S11, S12), (S12, S22)) of the last update."""
+        s11, s12, s22 = self._out[K.O_S11:K.O_S22 + 1].tolist()
+        return ((s11, s12), (s12, s22))
+
+    @property
+    def P(self) -> np.ndarray:
+        """Posterior covariance (a copy: the kernel updates its own array in place)."""
+        return self._P.copy()
+
     def _set_state(self, x) -> None:
-        self.x_hat = list(x)
-        self._x[:] = self.x_hat
-        self.i_pred = (x[0], x[1])
-        self.innovation = (0.0, 0.0)
-        self.S = ((self._r1, 0.0), (0.0, self._r2))
-        self.nis = 0.0
-        self.k = 0
+        self._x[:] = x
+        o = self._out
+        o[:] = 0.0                                    # innovation, S12, nis
+        o[K.O_I1R], o[K.O_I1I] = x[0], x[1]           # i_pred
+        o[K.O_S11], o[K.O_S22] = self._r1, self._r2
+        self._r[SK.R_K] = 0.0
 
     def reset(self, x_hat: Sequence[float], P=None) -> None:
         """Restart from ``x_hat``; the covariance becomes diag(p_reset) (or ``P`` if given).
@@ -223,49 +245,23 @@ class ExtendedKalmanFilter(Observer):
         """
         x = check_state(x_hat, 'observer.ekf')
         if P is None:
-            self.P = np.diag(np.asarray(self.params.p_reset, dtype=float))
+            self._P[:] = np.diag(np.asarray(self.params.p_reset, dtype=float))
         else:
             P = np.array(P, dtype=float)
             if P.shape != (5, 5) or not np.all(np.isfinite(P)):
                 raise ValueError(f'observer.ekf.P: must be a finite 5x5 matrix, got {P.shape}')
-            self.P = 0.5 * (P + P.T)
+            self._P[:] = 0.5 * (P + P.T)
         self._set_state(x)
 
     def step(self, y_alpha: float, y_beta: float, u_alpha: float, u_beta: float,
              d_alpha: float = 0.0, d_beta: float = 0.0) -> None:
-        """Predict over [t_{k-1}, t_k] (eq. 35, 36 first line), update with y_k (eq. 36).
+        """Predict over [t_{k-1}, t_k] (eq. 35, 36 first line), update with y_k (eq. 36), then
+        the resistance factor (base.resistance_step) unless held.
 
-        The arithmetic is :func:`.ekf_kernel.ekf_step` (compiled; ekf_model is its readable
-        reference)."""
-        w_prior = self.x_hat[4]     # omega of the prediction (random walk: held)
-        P = self.P.copy()           # replaced, never mutated in place (Observer contract)
-        o = self._out
-        K.ekf_step(self._x, P, self._Q, self._kc, y_alpha, y_beta, u_alpha, u_beta,
-                   d_alpha, d_beta, self._F, self._T, o)
-        self.P = P
-        i1r, i1i, na, nb, s11, s12, s22, nis, p1r, p1i = o.tolist()
-        x = self._x.tolist()
-        self.x_hat = x
-        self.i_pred = (i1r, i1i)
-        self.innovation = (na, nb)
-        self.S = ((s11, s12), (s12, s22))
-        self.nis = nis
-        if self._adapt_r and not self.hold_resistance:
-            pr = self.params
-            self._set_r_factor(resistance_step(self.r_factor, complex(na, nb),
-                                               complex(i1r, i1i), complex(p1r, p1i), w_prior,
-                                               self.coeffs, self._r_rate, pr.r_factor_min,
-                                               pr.r_factor_max))
-        self.k += 1
-
-    def _set_r_factor(self, kappa: float) -> None:
-        """Rs, Rr = kappa x nominal: a1, a4, a5 (and kap, ddel) are proportional to kappa."""
-        a1, a4, a5 = self._nom
-        kc = self._kc
-        kc[K.C_A1] = a1 * kappa
-        kc[K.C_A4] = a4 * kappa
-        kc[K.C_A5] = a5 * kappa
-        self.r_factor = kappa
+        The arithmetic is :func:`.stage_kernel.ekf_observer_step` -> :func:`.ekf_kernel.ekf_step`
+        (compiled; ekf_model is its readable reference)."""
+        SK.ekf_observer_step(self._x, self._P, self._Q, self._kc, self._F, self._T, self._r,
+                             y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, self._out)
 
 
 OBSERVER = ObserverType('ekf', EKFParams, ExtendedKalmanFilter)

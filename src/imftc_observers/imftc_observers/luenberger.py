@@ -92,7 +92,8 @@ import numpy as np
 from imftc_common.checks import finite_number
 
 from . import lo_kernel as K
-from .base import Observer, check_resistance_params, check_state, resistance_step
+from . import stage_kernel as SK
+from .base import KernelObserver, check_resistance_params, check_state, resistance_vector
 from .registry import ObserverType
 
 __all__ = ['LOParams', 'LuenbergerObserver', 'lo_gains']
@@ -169,7 +170,7 @@ def lo_gains(c, k: float, omega: float):
     return k_i, k_phi
 
 
-class LuenbergerObserver(Observer):
+class LuenbergerObserver(KernelObserver):
     """Adaptive Luenberger observer (paper eq. 31-34; corrections documented in the module)."""
 
     name = 'lo'
@@ -194,10 +195,6 @@ class LuenbergerObserver(Observer):
         # exact discretisation of the first-order low-pass (1 when tau_p = 0: no filter)
         self._lp = 1.0 - math.exp(-self.Ts / p.tau_p) if p.tau_p > 0 else 1.0
         self._wmax = float(p.omega_max)
-        # resistance-factor adaptation: a1, a4, a5 and both gains are proportional to kappa
-        self._adapt_r = p.gamma_r > 0
-        self._r_rate = p.gamma_r * abs(c.a1) * self.Ts
-        self._nom = (c.a1, c.a4, c.a5, self._ki_re, self._kphi_c)
         kc = np.zeros(K.CONST_LEN)
         kc[K.C_A3], kc[K.C_G], kc[K.C_P] = c.a3, c.g, self._pp
         kc[K.C_H], kc[K.C_H2], kc[K.C_H3], kc[K.C_H4] = self._h, self._h2, self._h3, self._h4
@@ -206,7 +203,23 @@ class LuenbergerObserver(Observer):
         self._kc = kc
         self._s = np.zeros(K.STATE_LEN)
         self._out = np.zeros(K.OUT_LEN)
+        # resistance-factor adaptation (stage_kernel's r vector): a1, a4, a5 and both gains
+        # are proportional to kappa
+        self._r = resistance_vector(p, c, self.Ts, (c.a1, c.a4, c.a5, self._ki_re,
+                                                    self._kphi_c))
+        # the kernel's arguments after the stage's (stage_kernel.*_stage_step)
+        self.jit_arrays = (self._s, self._kc, self._r, self._out)
         self.reset([0.0] * 5 if x0 is None else x0)
+
+    # -- the public attributes, read from the kernel's arrays (new objects on every read) ---
+    x_hat = property(lambda self: self._s[:5].tolist(),
+                     doc='posterior [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]')
+    i_pred = property(lambda self: (float(self._out[K.O_IPR]), float(self._out[K.O_IPI])),
+                      doc='a-priori stator current at t_k')
+    innovation = property(lambda self: (float(self._out[K.O_ER]), float(self._out[K.O_EI])),
+                          doc='y_k - i_pred')
+    eps = property(lambda self: float(self._out[K.O_EPS]),
+                   doc='speed-adaptation error e_ia phi_b - e_ib phi_a (eq. 34, A.Wb)')
 
     # ------------------------------------------------------------------------------------
     def reset(self, x_hat: Sequence[float]) -> None:
@@ -219,20 +232,11 @@ class LuenbergerObserver(Observer):
         st[K.S_W] = w
         st[K.S_INT] = w
         st[K.S_EPSF] = 0.0
-        self.x_hat = [x[0], x[1], x[2], x[3], w]
-        self.i_pred = (x[0], x[1])
-        self.innovation = (0.0, 0.0)
-        self.eps = 0.0
-        self.k = 0
-        self.r_factor = 1.0
-        self._set_r_factor(1.0)
-
-    def _set_r_factor(self, kappa: float) -> None:
-        a1, a4, a5, ki_re, kphi_c = self._nom
-        kc = self._kc
-        kc[K.C_A1], kc[K.C_A4], kc[K.C_A5] = a1 * kappa, a4 * kappa, a5 * kappa
-        kc[K.C_KI_RE], kc[K.C_KPHI_C] = ki_re * kappa, kphi_c * kappa
-        self.r_factor = kappa
+        o = self._out
+        o[:] = 0.0                                    # innovation, eps
+        o[K.O_IPR], o[K.O_IPI] = x[0], x[1]           # i_pred
+        self._r[SK.R_K] = 0.0
+        SK.lo_set_r_factor(self._kc, self._r, 1.0)
 
     @property
     def integral_state(self) -> float:
@@ -249,28 +253,14 @@ class LuenbergerObserver(Observer):
     def step(self, y_alpha: float, y_beta: float, u_alpha: float, u_beta: float,
              d_alpha: float = 0.0, d_beta: float = 0.0) -> None:
         """Predict over [t_{k-1}, t_k] (RK4-equivalent map, omega_hat held), correct with y_k
-        (eq. 31 with the eq. 33 gain), adapt omega_hat (eq. 34 with the current error).
+        (eq. 31 with the eq. 33 gain), adapt omega_hat (eq. 34 with the current error), then
+        the resistance factor (base.resistance_step) unless held.
 
-        Compiled: :func:`.lo_kernel.lo_step` (Horner form of
-        z + h (I + hA/2 + h^2A^2/6 + h^3A^3/24) f, gains at omega_hat_{k-1} scaled by Ts, PI
-        current-error speed law with the low-pass on eps, omega clamped to omega_max)."""
-        st = self._s
-        o = self._out
-        K.lo_step(st, self._kc, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, o)
-        ipr, ipi, ppr, ppi, er, ei, eps = o.tolist()
-        x = st[:5].tolist()
-        w = x[4]
-        if self._adapt_r and not self.hold_resistance:
-            p = self.params
-            self._set_r_factor(resistance_step(self.r_factor, complex(er, ei),
-                                               complex(ipr, ipi), complex(ppr, ppi), w,
-                                               self.coeffs, self._r_rate, p.r_factor_min,
-                                               p.r_factor_max))
-        self.eps = eps
-        self.i_pred = (ipr, ipi)
-        self.innovation = (er, ei)
-        self.x_hat = x
-        self.k += 1
+        Compiled: :func:`.stage_kernel.lo_observer_step` -> :func:`.lo_kernel.lo_step` (Horner
+        form of z + h (I + hA/2 + h^2A^2/6 + h^3A^3/24) f, gains at omega_hat_{k-1} scaled by
+        Ts, PI current-error speed law with the low-pass on eps, omega clamped to omega_max)."""
+        SK.lo_observer_step(self._s, self._kc, self._r, y_alpha, y_beta, u_alpha, u_beta,
+                            d_alpha, d_beta, self._out)
 
 
 OBSERVER = ObserverType('lo', LOParams, LuenbergerObserver)

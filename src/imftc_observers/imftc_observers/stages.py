@@ -1,11 +1,14 @@
 """Per-sample computation of an observer node (no ROS): FTC-corrected measurement -> estimate."""
 from __future__ import annotations
 
-from imftc_common import contract as C
-from imftc_observers.base import make_observer
+import numpy as np
 
-_S3 = 3.0 ** 0.5
-# field positions, from the contract's names (module constants: free on the hot path)
+from imftc_common import contract as C
+from imftc_observers import stage_kernel as SK
+from imftc_observers.base import make_observer
+from imftc_observers.stage_kernel import two_sensor_current  # noqa: F401  (the stage's API)
+
+# field positions, from the contract's names (module constants: the MRAS's Python step)
 _M, _V, _F = C.CURRENT_MEASURED.idx, C.VOLTAGE.idx, C.FTC.idx
 _M_A, _M_B, _M_Z = _M.i_alpha, _M.i_beta, _M.i_zero
 _U_A, _U_B = _V.u_alpha, _V.u_beta
@@ -16,23 +19,25 @@ _EST = C.ESTIMATE.put('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'ome
                       'i_pred_alpha', 'i_pred_beta')
 # an estimate (contract order) -> the observer's state vector order (reset)
 _X_OF_EST = C.ESTIMATE.take('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
+# the fields the stage kernel reads and writes, in stage_kernel's X_* order
+_IX_FIELDS = (('CURRENT_MEASURED', ('i_alpha', 'i_beta', 'i_zero')),
+              ('VOLTAGE', ('u_alpha', 'u_beta')),
+              ('FTC', ('detected', 'phase', 'f_next_alpha', 'f_next_beta', 'd_next_alpha',
+                       'd_next_beta')),
+              ('ESTIMATE', ('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega',
+                            'i_pred_alpha', 'i_pred_beta')))
 
 
-def two_sensor_current(i_alpha: float, i_beta: float, i_zero: float, phase: int):
-    """(i_alpha, i_beta) from the two healthy phase sensors when sensor `phase` (1-3 = a-c)
-    is isolated (not in the paper; issue 8). The sensor readings are m_x = inverse Clarke
-    (i_alpha, i_beta) + i_zero; the star connection gives the third current as minus the sum
-    of the two others."""
-    m_a = i_alpha + i_zero
-    m_b = -0.5 * i_alpha + 0.5 * _S3 * i_beta + i_zero
-    m_c = -0.5 * i_alpha - 0.5 * _S3 * i_beta + i_zero
-    if phase == 1:
-        m_a = -(m_b + m_c)
-    elif phase == 2:
-        m_b = -(m_a + m_c)
-    else:
-        m_c = -(m_a + m_b)
-    return m_a, (m_b - m_c) / _S3
+def field_positions() -> np.ndarray:
+    """int64[IX_LEN] of the stage kernel: the field positions in the contract as it is now
+    (an argument, not numba globals: kernels.md)."""
+    ix = np.array([getattr(getattr(C, topic).idx, n) for topic, names in _IX_FIELDS
+                   for n in names], dtype=np.int64)
+    assert len(ix) == SK.IX_LEN
+    return ix
+
+
+_KERNELS = {'lo': SK.lo_stage_step, 'ekf': SK.ekf_stage_step}
 
 
 class ObserverStage:
@@ -48,8 +53,34 @@ class ObserverStage:
     def __init__(self, scn, name: str):
         self.obs = make_observer(name, scn.drive_model, scn.run.Ts, scn.observers[name])
         self.name = self.obs.name
+        # the kernel runs on the observer's own arrays: reset() (swap, fail-over) and every
+        # attribute of the observer (x_hat, r_factor, ...) see the kernel's state
+        kernel = _KERNELS.get(self.name)
+        if kernel is None:       # no kernel (the MRAS): the Python step below
+            self.jit_step = None
+            self.jit_args = ()
+        else:
+            self.jit_step = kernel
+            self.jit_args = (field_positions(),) + self.obs.jit_arrays
+        self._meas = np.zeros(len(C.CURRENT_MEASURED.fields))
+        self._volt = np.zeros(len(C.VOLTAGE.fields))
+        self._ftc = np.zeros(len(C.FTC.fields))
+        self._est = np.zeros(len(C.ESTIMATE.fields))
 
     def step(self, meas, volt_prev, ftc_prev):
+        """The estimate values of step k (contract order, a tuple of floats): the compiled
+        stage (stage_kernel.lo_stage_step / ekf_stage_step), or the MRAS's Python step."""
+        if self.jit_step is None:
+            return self._py_step(meas, volt_prev, ftc_prev)
+        m, v, f, e = self._meas, self._volt, self._ftc, self._est
+        m[:] = meas
+        v[:] = volt_prev
+        f[:] = ftc_prev
+        self.jit_step(m, v, f, e, *self.jit_args)
+        return tuple(e.tolist())
+
+    def _py_step(self, meas, volt_prev, ftc_prev):
+        """The step of an observer without a kernel (jit_step None: the MRAS)."""
         o = self.obs
         o.hold_resistance = ftc_prev[_DET] > 0.5          # FTC 'detected' (Observer docstring)
         phase = int(ftc_prev[_PHASE])

@@ -36,10 +36,12 @@ paper's squared output h1 = phi_ra^2 + phi_rb^2 (eq. 19), its reference is phi^2
 """
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass
 
+import numpy as np
+
 from imftc_common.checks import finite_number, is_finite_number
+from imftc_ev import ev_kernel as K
 
 __all__ = ['ReferenceParams', 'Driver', 'DEFAULT_POINTS']
 
@@ -96,10 +98,12 @@ class ReferenceParams:
 
 
 class Driver:
-    """Deterministic reference generator; ``reference(t)`` is a pure function of t."""
+    """Deterministic reference generator; ``reference(t)`` is a pure function of t.
 
-    __slots__ = ('params', '_w0', '_tc', '_tc_end', '_ds', '_P_ds', '_P_c', '_Tb', '_inv_Tb',
-                 '_phi', '_Tf', '_inv_Tf')
+    The arithmetic is compiled (:mod:`.ev_kernel` speed, flux) on the arrays built here
+    (``jit_arrays``: the constants and the corner arrays)."""
+
+    __slots__ = ('params', '_dc', '_tc', '_tc_end', '_ds', '_P_ds', '_P_c', 'jit_arrays')
 
     def __init__(self, params: ReferenceParams):
         params.validate()
@@ -114,60 +118,42 @@ class Driver:
                 tc.append(t)
                 ds.append(s - prev)
             prev = s
-        self._w0 = pts[0][1]
-        self._tc = tc
-        self._tc_end = [t + Tb for t in tc]
-        self._ds = ds
         P_ds, P_c = [0.0], [0.0]
         for t, d in zip(tc, ds):
             P_ds.append(P_ds[-1] + d)
             P_c.append(P_c[-1] + d * (t + 0.5 * Tb))
-        self._P_ds, self._P_c = P_ds, P_c
-        self._Tb = Tb
-        self._inv_Tb = 1.0 / Tb if Tb > 0 else 0.0
-        self._phi = float(params.phi_ref)
-        self._Tf = float(params.flux_rise_time)
-        self._inv_Tf = 1.0 / self._Tf if self._Tf > 0 else 0.0
+        Tf = float(params.flux_rise_time)
+        dc = np.zeros(K.D_LEN)
+        dc[K.D_W0] = pts[0][1]
+        dc[K.D_TB] = Tb
+        dc[K.D_INV_TB] = 1.0 / Tb if Tb > 0 else 0.0
+        dc[K.D_PHI] = float(params.phi_ref)
+        dc[K.D_TF] = Tf
+        dc[K.D_INV_TF] = 1.0 / Tf if Tf > 0 else 0.0
+        self._dc = dc
+        self._tc = np.array(tc, dtype=float)
+        self._tc_end = np.array([t + Tb for t in tc], dtype=float)
+        self._ds = np.array(ds, dtype=float)
+        self._P_ds = np.array(P_ds, dtype=float)
+        self._P_c = np.array(P_c, dtype=float)
+        self.jit_arrays = (self._dc, self._tc, self._tc_end, self._ds, self._P_ds, self._P_c)
 
     @property
     def t_settled(self) -> float:
         """Time after which the speed reference is constant (last corner + blend). Not in paper."""
-        return (self._tc_end[-1] if self._tc else self.params.points[0][0])
+        return float(self._tc_end[-1]) if len(self._tc) else self.params.points[0][0]
 
     def speed(self, t: float):
-        """(omega_ref, d omega_ref/dt, d2 omega_ref/dt2) at t (rad/s, rad/s^2, rad/s^3); eq. 30."""
-        nd = bisect.bisect_right(self._tc_end, t)   # corners whose blend is complete
-        ns = bisect.bisect_right(self._tc, t)       # corners that have started
-        w = self._w0 + self._P_ds[nd] * t - self._P_c[nd]
-        dw = self._P_ds[nd]
-        ddw = 0.0
-        if ns > nd:
-            Tb, inv = self._Tb, self._inv_Tb
-            tc, ds = self._tc, self._ds
-            for j in range(nd, ns):
-                x = (t - tc[j]) * inv
-                x2 = x * x
-                d = ds[j]
-                w += d * Tb * (x2 * x - 0.5 * x2 * x2)
-                dw += d * (3.0 * x2 - 2.0 * x2 * x)
-                ddw += d * 6.0 * x * (1.0 - x) * inv
-        return w, dw, ddw
+        """(omega_ref, d omega_ref/dt, d2 omega_ref/dt2) at t (rad/s, rad/s^2, rad/s^3); eq. 30.
+
+        Compiled: :func:`.ev_kernel.speed`."""
+        return K.speed(t, *self.jit_arrays)
 
     def flux(self, t: float):
-        """(phi_ref, d phi_ref/dt, d2 phi_ref/dt2) at t (Wb, Wb/s, Wb/s^2); paper eq. 29."""
-        if self._Tf <= 0.0:
-            return self._phi, 0.0, 0.0
-        x = t * self._inv_Tf
-        if x <= 0.0:
-            return 0.0, 0.0, 0.0
-        if x >= 1.0:
-            return self._phi, 0.0, 0.0
-        x2 = x * x
-        y = 1.0 - x
-        p, inv = self._phi, self._inv_Tf
-        return (p * x2 * x * (10.0 - 15.0 * x + 6.0 * x2),
-                p * 30.0 * x2 * y * y * inv,
-                p * 60.0 * x * y * (1.0 - 2.0 * x) * inv * inv)
+        """(phi_ref, d phi_ref/dt, d2 phi_ref/dt2) at t (Wb, Wb/s, Wb/s^2); paper eq. 29.
+
+        Compiled: :func:`.ev_kernel.flux`."""
+        return K.flux(t, self._dc)
 
     def reference(self, t: float):
         """(omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref) at time t.

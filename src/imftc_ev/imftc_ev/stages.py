@@ -1,34 +1,53 @@
 """Per-sample computation of the EV node (no ROS): vehicle load torque, EV state, driver reference."""
 from __future__ import annotations
 
+import numpy as np
+
 from imftc_common import contract as C
+from imftc_ev import ev_kernel as K
 from imftc_ev.driver import Driver
 from imftc_ev.vehicle import Vehicle
 
-_OMEGA = C.MOTOR_STATE.idx.omega
-# Driver.reference() order -> the contract's
-_REF = C.REFERENCE.put('omega_ref', 'd_omega_ref', 'dd_omega_ref', 'phi_ref', 'd_phi_ref',
-                       'dd_phi_ref')
-_EV = C.EV_STATE.put('V_v', 'V_w', 'omega_w', 'slip', 'F_L', 'F_r', 'F_ad', 'F_ro', 'F_pr',
-                     'F_sf', 'P_v')
+
+def field_positions() -> np.ndarray:
+    """int64[IX_LEN] of ev_kernel.ev_step: the field positions in the contract as it is now
+    (an argument, not numba globals: kernels.md)."""
+    ix = np.array([C.MOTOR_STATE.idx.omega, C.LOAD_TORQUE.idx.T_L]
+                  + [getattr(C.EV_STATE.idx, n) for n in K.EV_FIELDS]
+                  + [getattr(C.REFERENCE.idx, n) for n in K.REF_FIELDS], dtype=np.int64)
+    assert len(ix) == K.IX_LEN
+    return ix
 
 
 class EVStage:
-    """From /motor/state(k): load torque for [t_k, t_k+1], EV state at t_k, reference at t_k."""
+    """From /motor/state(k): load torque for [t_k, t_k+1], EV state at t_k, reference at t_k.
+
+    The computation is :func:`.ev_kernel.ev_step` (``jit_step``, on ``jit_args``): the
+    driver's reference at t_k and, with the vehicle load model, one Vehicle.step; with the
+    constant-torque model the load is ``load.torque`` and the EV state is all zero.
+    """
 
     def __init__(self, scn):
         self.Ts = scn.run.Ts
         self.driver = Driver(scn.reference)
         self.vehicle = Vehicle(scn.vehicle) if scn.load.model == 'vehicle' else None
         self.T_const = scn.load.torque
+        if self.vehicle is not None:
+            vc, vs = self.vehicle.jit_arrays
+        else:                          # the kernel's constant-torque branch
+            vc, vs = np.zeros(K.V_LEN), np.zeros(K.S_LEN)
+            vc[K.V_T_CONST] = self.T_const
+        self.jit_step = K.ev_step
+        self.jit_args = ((field_positions(), float(self.Ts)) + self.driver.jit_arrays
+                         + (vc, vs))
+        self._state = np.zeros(len(C.MOTOR_STATE.fields))
+        self._load = np.zeros(len(C.LOAD_TORQUE.fields))
+        self._ev = np.zeros(len(C.EV_STATE.fields))
+        self._ref = np.zeros(len(C.REFERENCE.fields))
 
     def step(self, k: int, state):
-        ref = _REF(self.driver.reference(k * self.Ts))
-        v = self.vehicle
-        if v is None:
-            return (self.T_const,), (0.0,) * len(C.EV_STATE.fields), ref
-        T_L = v.step(state[_OMEGA], self.Ts)
-        # every attribute but V_v describes t_k after step(); V_v_k is the speed at t_k
-        ev = (v.V_v_k, v.V_w, v.omega_w, v.slip, v.F_L, v.F_r, v.F_ad, v.F_ro, v.F_pr, v.F_sf,
-              v.P_v)
-        return (T_L,), _EV(ev), ref
+        """(load torque, EV state, reference) values of step k (contract orders, tuples)."""
+        s = self._state
+        s[:] = state
+        self.jit_step(k, s, self._load, self._ev, self._ref, *self.jit_args)
+        return tuple(self._load.tolist()), tuple(self._ev.tolist()), tuple(self._ref.tolist())

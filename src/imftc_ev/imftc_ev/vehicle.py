@@ -98,7 +98,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from imftc_common.vehicle_params import VehicleParams
+from imftc_ev import ev_kernel as K
 
 __all__ = ['Vehicle', 'magic_formula', 'magic_formula_slope',
            'slip_ratio', 'road_load', 'coupling_gain']
@@ -166,10 +169,7 @@ class Vehicle:
     (eq. 18) are for the whole vehicle.
     """
 
-    __slots__ = ('params', 'n_sub', 'V_v', 'V_v_k', 'V_w', 'omega_w', 'slip', 'mu', 'F_L',
-                 'F_r', 'F_ad', 'F_ro', 'F_pr', 'F_sf', 'P_v', 'T_L', 'dTL_domega',
-                 '_inv_G', '_R_w', '_r', '_N', '_nN', '_inv_M', '_c_ad', '_F_ro0', '_k_sf',
-                 '_v_eps', '_v_roll', '_B', '_C', '_D', '_E', '_V0')
+    __slots__ = ('params', 'n_sub', 'jit_arrays', '_vc', '_vs', '_V0')
 
     def __init__(self, params: VehicleParams, n_sub: int = 1, V0: float = 0.0):
         params.validate()
@@ -181,19 +181,25 @@ class Vehicle:
         self.n_sub = n_sub
         a = params.grade_rad
         Mg = params.M_v * params.g
-        self._inv_G = 1.0 / params.G
-        self._R_w = params.R_w
-        self._r = params.R_w / params.G
-        self._N = params.normal_load
-        self._nN = params.n_driven * self._N
-        self._inv_M = 1.0 / params.M_v
-        self._c_ad = 0.5 * params.rho * params.Cd * params.A_f
-        self._F_ro0 = params.C_rr * Mg * math.cos(a)
-        self.F_pr = Mg * math.sin(a)
-        self._k_sf = params.k_sf
-        self._v_eps = params.v_eps
-        self._v_roll = params.v_roll
-        self._B, self._C, self._D, self._E = params.B, params.C, params.D, params.E
+        vc = np.zeros(K.V_LEN)      # the kernel's constants (ev_kernel V_*)
+        vc[K.V_INV_G] = 1.0 / params.G
+        vc[K.V_R_W] = params.R_w
+        vc[K.V_R] = params.R_w / params.G
+        vc[K.V_N] = params.normal_load
+        vc[K.V_NN] = params.n_driven * vc[K.V_N]
+        vc[K.V_INV_M] = 1.0 / params.M_v
+        vc[K.V_C_AD] = 0.5 * params.rho * params.Cd * params.A_f
+        vc[K.V_F_RO0] = params.C_rr * Mg * math.cos(a)
+        vc[K.V_K_SF] = params.k_sf
+        vc[K.V_V_EPS] = params.v_eps
+        vc[K.V_V_ROLL] = params.v_roll
+        vc[K.V_B], vc[K.V_C], vc[K.V_D], vc[K.V_E] = params.B, params.C, params.D, params.E
+        vc[K.V_N_SUB] = n_sub
+        vc[K.V_VEHICLE] = 1.0
+        self._vc = vc
+        self._vs = np.zeros(K.S_LEN)    # the kernel's state and outputs (ev_kernel S_*)
+        self._vs[K.S_F_PR] = Mg * math.sin(a)
+        self.jit_arrays = (vc, self._vs)
         self._V0 = float(V0)
         self.reset()
 
@@ -201,106 +207,64 @@ class Vehicle:
         """Back to the initial speed (or V0); outputs evaluated at omega = G V_v/R_w (no slip)."""
         if V0 is not None:
             self._V0 = float(V0)
-        self.V_v = self._V0
-        self._evaluate(self._V0 / self._r)
+        self._vs[K.S_V_V] = self._V0
+        self._evaluate(self._V0 / self._vc[K.V_R])
 
     def _evaluate(self, omega: float) -> None:
         """Outputs at the current state without advancing (used by reset)."""
-        V = self.V_v
-        self.V_v_k = V
-        self.omega_w = omega * self._inv_G
-        self.V_w = self._R_w * self.omega_w
-        self.slip = slip_ratio(self.V_w, V, self._v_eps)
-        self.mu = magic_formula(self.slip, self._B, self._C, self._D, self._E)
-        self.F_L = self.mu * self._N
-        self.T_L = self.F_L * self._r
-        self.F_ad = self._c_ad * V * abs(V)
-        self.F_ro = self._F_ro0 * math.tanh(V / self._v_roll)
-        self.F_sf = self._k_sf * V
-        self.F_r = self.F_ad + self.F_ro + self.F_pr + self.F_sf
-        self.P_v = V * self.F_r
-        den = max(abs(self.V_w), abs(V), self._v_eps)
-        self.dTL_domega = (self._r * self._r * self._N
-                           * magic_formula_slope(self.slip, self._B, self._C, self._D, self._E)
-                           / den)
+        vs, vc = self._vs, self._vc
+        p = self.params
+        B, C, D, E = p.B, p.C, p.D, p.E
+        V = float(vs[K.S_V_V])
+        vs[K.S_V_V_K] = V
+        omega_w = omega * vc[K.V_INV_G]
+        vs[K.S_OMEGA_W] = omega_w
+        V_w = vc[K.V_R_W] * omega_w
+        vs[K.S_V_W] = V_w
+        slip = slip_ratio(V_w, V, p.v_eps)
+        vs[K.S_SLIP] = slip
+        mu = magic_formula(slip, B, C, D, E)
+        vs[K.S_MU] = mu
+        vs[K.S_F_L] = mu * vc[K.V_N]
+        vs[K.S_T_L] = vs[K.S_F_L] * vc[K.V_R]
+        vs[K.S_F_AD] = vc[K.V_C_AD] * V * abs(V)
+        vs[K.S_F_RO] = vc[K.V_F_RO0] * math.tanh(V / p.v_roll)
+        vs[K.S_F_SF] = p.k_sf * V
+        vs[K.S_F_R] = vs[K.S_F_AD] + vs[K.S_F_RO] + vs[K.S_F_PR] + vs[K.S_F_SF]
+        vs[K.S_P_V] = V * vs[K.S_F_R]
+        den = max(abs(V_w), abs(V), p.v_eps)
+        r = vc[K.V_R]
+        vs[K.S_DTL] = r * r * vc[K.V_N] * magic_formula_slope(slip, B, C, D, E) / den
 
     def step(self, omega: float, Ts: float) -> float:
         """Return T_L = F_L R_w / G (N.m) for [t_k, t_k+Ts] and advance V_v by Ts.
 
         Paper eq. 13-17 (tyre force eq. 15-16 at t_k, vehicle eq. 13 integrated with
         exponential-Euler sub-steps, see module docstring); T_L is the tyre-force reaction at the
-        motor shaft (eq. 12 referred through the gear).
+        motor shaft (eq. 12 referred through the gear). Compiled: :func:`.ev_kernel.vehicle_step`.
         """
-        atan = math.atan
-        tanh = math.tanh
-        B, C, D, E = self._B, self._C, self._D, self._E
-        v_eps = self._v_eps
-        inv_vr = 1.0 / self._v_roll
-        BCD = B * C * D
-        N = self._N
-        c_ad = self._c_ad
-        F_ro0 = self._F_ro0
-        k_sf = self._k_sf
-        F_pr = self.F_pr
-        omega_w = omega * self._inv_G
-        V_w = self._R_w * omega_w
-        aW = V_w if V_w >= 0.0 else -V_w
-        V = self.V_v
-        h = Ts / self.n_sub
-        nN_M = self._nN * self._inv_M
-        inv_M = self._inv_M
-        for k in range(self.n_sub):
-            aV = V if V >= 0.0 else -V
-            # guarded slip (eq. 16)
-            den = aW if aW >= aV else aV
-            if den < v_eps:
-                den = v_eps
-            lam = (V_w - V) / den
-            # Magic Formula (eq. 15)
-            x = B * lam
-            phi = x - E * (x - atan(x))
-            ang = C * atan(phi)
-            mu = D * math.sin(ang)
-            # road load (eq. 17)
-            th = tanh(V * inv_vr)
-            F_ad = c_ad * V * aV
-            F_ro = F_ro0 * th
-            F_sf = k_sf * V
-            F_r = F_ad + F_ro + F_pr + F_sf
-            if k == 0:
-                self.V_v_k = V
-                self.omega_w = omega_w
-                self.V_w = V_w
-                self.slip = lam
-                self.mu = mu
-                F_L = mu * N
-                self.F_L = F_L
-                self.F_ad = F_ad
-                self.F_ro = F_ro
-                self.F_sf = F_sf
-                self.F_r = F_r
-                self.P_v = V * F_r
-                T_L = F_L * self._r
-                self.T_L = T_L
-                # dT_L/domega = r^2 N mu'(lambda) d lambda/d V_w (optional semi-implicit coupling)
-                dmu = (D * math.cos(ang) * C / (1.0 + phi * phi)
-                       * (B * (1.0 - E) + E * B / (1.0 + x * x)))
-                if aW > aV and aW > v_eps:
-                    dlw = (1.0 - lam) / den if V_w > 0.0 else (1.0 + lam) / den
-                else:
-                    dlw = 1.0 / den
-                r = self._r
-                self.dTL_domega = r * r * N * dmu * dlw
-            # eq. 13: M dV/dt = n F_L - F_r, exponential Euler with the stiffness c >= 0: tyre
-            # chord mu/lambda (it always pulls V_v towards V_w), road load tangent
-            f = nN_M * mu - F_r * inv_M
-            q = mu / lam if (x > 1e-6 or x < -1e-6) else BCD
-            c = nN_M * q / den + (2.0 * c_ad * aV + F_ro0 * (1.0 - th * th) * inv_vr
-                                  + k_sf) * inv_M
-            hc = h * c
-            if hc > 1e-12:
-                V -= f * math.expm1(-hc) / c     # exponential Euler: V + f (1 - e^{-hc}) / c
-            else:
-                V += h * f
-        self.V_v = V
-        return T_L
+        return K.vehicle_step(self._vs, self._vc, omega, Ts)
+
+
+def _output(i: int, doc: str):
+    return property(lambda self: float(self._vs[i]), doc=doc)
+
+
+for _name, _i, _doc in (
+        ('V_v', K.S_V_V, 'vehicle speed (m/s): V_v(t_k + Ts) after step()'),
+        ('V_v_k', K.S_V_V_K, 'vehicle speed at the t_k of the last step (m/s)'),
+        ('V_w', K.S_V_W, 'wheel peripheral speed R_w omega_w (m/s), eq. 14'),
+        ('omega_w', K.S_OMEGA_W, 'wheel speed omega/G (rad/s)'),
+        ('slip', K.S_SLIP, 'guarded slip ratio lambda, eq. 16'),
+        ('mu', K.S_MU, 'tyre friction coefficient mu(lambda), eq. 15'),
+        ('F_L', K.S_F_L, 'tyre force per driven wheel (N), eq. 15'),
+        ('F_r', K.S_F_R, 'road load of the whole vehicle (N), eq. 17'),
+        ('F_ad', K.S_F_AD, 'aerodynamic force (N), eq. 17'),
+        ('F_ro', K.S_F_RO, 'rolling resistance (N), eq. 17'),
+        ('F_pr', K.S_F_PR, 'grade (profile) force (N), eq. 17'),
+        ('F_sf', K.S_F_SF, 'viscous (Stokes) friction (N), eq. 17'),
+        ('P_v', K.S_P_V, 'road-load power V_v F_r (W), eq. 18'),
+        ('T_L', K.S_T_L, 'load torque at the shaft F_L R_w / G (N.m)'),
+        ('dTL_domega', K.S_DTL, 'd T_L / d omega (N.m s/rad)')):
+    setattr(Vehicle, _name, _output(_i, _doc))
+del _name, _i, _doc

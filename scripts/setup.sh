@@ -26,3 +26,14 @@ if [ "$(cat "$ROOT/ros_ws/install/.imftc-build" 2>/dev/null)" != "$src_stamp" ];
       --event-handlers console_direct- >&2 )
   echo "$src_stamp" > "$ROOT/ros_ws/install/.imftc-build"
 fi
+# numba's on-disk cache keys an entry by the source file of ITS function only, not by the
+# kernels it calls in other files (stage_kernel -> lo_kernel/ekf_kernel, the fused loop -> every
+# stage kernel; numba docs, "Cache invalidation fails to recognize changes in functions defined
+# in a different file"): the checkout's cache is emptied when any kernel source changes.
+kern_stamp="$(cd "$ROOT" && find src -name '*_kernel.py' -o -name 'jit.py' -o -name 'fused.py' \
+  | sort | xargs cat | sha256sum | cut -c1-16)"
+if [ "$(cat "$ROOT/.numba_cache/.imftc-kernels" 2>/dev/null)" != "$kern_stamp" ]; then
+  rm -rf "$ROOT/.numba_cache"
+  mkdir -p "$ROOT/.numba_cache"
+  echo "$kern_stamp" > "$ROOT/.numba_cache/.imftc-kernels"
+fi

@@ -42,6 +42,7 @@ def _arrays(vals):
 
 
 def test_ev_kernel_on_copies_equals_step(paper, inputs):
+    from imftc_ev import ev_kernel as K
     from imftc_ev.stages import EVStage
     st, ref = EVStage(paper), EVStage(paper)
     args = copy.deepcopy(ref.jit_args)
@@ -55,7 +56,7 @@ def test_ev_kernel_on_copies_equals_step(paper, inputs):
         V_max = max(V_max, got[1][C.EV_STATE.idx.V_v])
     # the vehicle has started to move (the ramp begins at 0.5 s): the tyre/road branch ran
     assert V_max > 0.0
-    assert st.vehicle.V_v == args[-1][0] and st.vehicle.T_L == got[0][C.LOAD_TORQUE.idx.T_L]
+    assert st.vehicle.V_v == args[-1][K.S_V_V] and st.vehicle.T_L == got[0][C.LOAD_TORQUE.idx.T_L]
 
 
 def test_ev_constant_torque_load():

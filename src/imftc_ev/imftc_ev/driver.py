@@ -100,10 +100,10 @@ class ReferenceParams:
 class Driver:
     """Deterministic reference generator; ``reference(t)`` is a pure function of t.
 
-    The arithmetic is compiled (:mod:`.ev_kernel` speed, flux) on the arrays built here
-    (``jit_arrays``: the constants and the corner arrays)."""
+    The arithmetic is compiled (:mod:`.ev_kernel` speed, flux) on the array ``dc`` built here
+    (the constants and the corner arrays, ev_kernel's layout)."""
 
-    __slots__ = ('params', '_dc', '_tc', '_tc_end', '_ds', '_P_ds', '_P_c', 'jit_arrays')
+    __slots__ = ('params', 'dc')
 
     def __init__(self, params: ReferenceParams):
         params.validate()
@@ -123,37 +123,40 @@ class Driver:
             P_ds.append(P_ds[-1] + d)
             P_c.append(P_c[-1] + d * (t + 0.5 * Tb))
         Tf = float(params.flux_rise_time)
-        dc = np.zeros(K.D_LEN)
+        n = len(tc)
+        dc = np.zeros(K.D_LEN + 5 * n + 2)
         dc[K.D_W0] = pts[0][1]
         dc[K.D_TB] = Tb
         dc[K.D_INV_TB] = 1.0 / Tb if Tb > 0 else 0.0
         dc[K.D_PHI] = float(params.phi_ref)
         dc[K.D_TF] = Tf
         dc[K.D_INV_TF] = 1.0 / Tf if Tf > 0 else 0.0
-        self._dc = dc
-        self._tc = np.array(tc, dtype=float)
-        self._tc_end = np.array([t + Tb for t in tc], dtype=float)
-        self._ds = np.array(ds, dtype=float)
-        self._P_ds = np.array(P_ds, dtype=float)
-        self._P_c = np.array(P_c, dtype=float)
-        self.jit_arrays = (self._dc, self._tc, self._tc_end, self._ds, self._P_ds, self._P_c)
+        dc[K.D_N] = n
+        o_tc, o_te, o_ds, o_pd, o_pc = K.driver_offsets(n)
+        dc[o_tc:o_tc + n] = tc
+        dc[o_te:o_te + n] = [t + Tb for t in tc]
+        dc[o_ds:o_ds + n] = ds
+        dc[o_pd:o_pd + n + 1] = P_ds
+        dc[o_pc:o_pc + n + 1] = P_c
+        self.dc = dc
 
     @property
     def t_settled(self) -> float:
         """Time after which the speed reference is constant (last corner + blend). Not in paper."""
-        return float(self._tc_end[-1]) if len(self._tc) else self.params.points[0][0]
+        n = int(self.dc[K.D_N])
+        return float(self.dc[K.driver_offsets(n)[1] + n - 1]) if n else self.params.points[0][0]
 
     def speed(self, t: float):
         """(omega_ref, d omega_ref/dt, d2 omega_ref/dt2) at t (rad/s, rad/s^2, rad/s^3); eq. 30.
 
         Compiled: :func:`.ev_kernel.speed`."""
-        return K.speed(t, *self.jit_arrays)
+        return K.speed(t, self.dc)
 
     def flux(self, t: float):
         """(phi_ref, d phi_ref/dt, d2 phi_ref/dt2) at t (Wb, Wb/s, Wb/s^2); paper eq. 29.
 
         Compiled: :func:`.ev_kernel.flux`."""
-        return K.flux(t, self._dc)
+        return K.flux(t, self.dc)
 
     def reference(self, t: float):
         """(omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref) at time t.

@@ -33,13 +33,13 @@ class EVStage:
         self.vehicle = Vehicle(scn.vehicle) if scn.load.model == 'vehicle' else None
         self.T_const = scn.load.torque
         if self.vehicle is not None:
-            vc, vs = self.vehicle.jit_arrays
+            vh = self.vehicle.vh
         else:                          # the kernel's constant-torque branch
-            vc, vs = np.zeros(K.V_LEN), np.zeros(K.S_LEN)
-            vc[K.V_T_CONST] = self.T_const
+            vh = np.zeros(K.VH_LEN)
+            vh[K.V_T_CONST] = self.T_const
+        self.driver.dc[K.D_TS] = self.Ts
         self.jit_step = K.ev_step
-        self.jit_args = ((field_positions(), float(self.Ts)) + self.driver.jit_arrays
-                         + (vc, vs))
+        self.jit_args = (field_positions(), self.driver.dc, vh)
         self._state = np.zeros(len(C.MOTOR_STATE.fields))
         self._load = np.zeros(len(C.LOAD_TORQUE.fields))
         self._ev = np.zeros(len(C.EV_STATE.fields))

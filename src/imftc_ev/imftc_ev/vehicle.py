@@ -169,7 +169,7 @@ class Vehicle:
     (eq. 18) are for the whole vehicle.
     """
 
-    __slots__ = ('params', 'n_sub', 'jit_arrays', '_vc', '_vs', '_V0')
+    __slots__ = ('params', 'n_sub', 'vh', '_V0')
 
     def __init__(self, params: VehicleParams, n_sub: int = 1, V0: float = 0.0):
         params.validate()
@@ -181,7 +181,7 @@ class Vehicle:
         self.n_sub = n_sub
         a = params.grade_rad
         Mg = params.M_v * params.g
-        vc = np.zeros(K.V_LEN)      # the kernel's constants (ev_kernel V_*)
+        vc = self.vh = np.zeros(K.VH_LEN)   # the kernel's constants (V_*) and state (S_*)
         vc[K.V_INV_G] = 1.0 / params.G
         vc[K.V_R_W] = params.R_w
         vc[K.V_R] = params.R_w / params.G
@@ -196,10 +196,7 @@ class Vehicle:
         vc[K.V_B], vc[K.V_C], vc[K.V_D], vc[K.V_E] = params.B, params.C, params.D, params.E
         vc[K.V_N_SUB] = n_sub
         vc[K.V_VEHICLE] = 1.0
-        self._vc = vc
-        self._vs = np.zeros(K.S_LEN)    # the kernel's state and outputs (ev_kernel S_*)
-        self._vs[K.S_F_PR] = Mg * math.sin(a)
-        self.jit_arrays = (vc, self._vs)
+        vc[K.S_F_PR] = Mg * math.sin(a)
         self._V0 = float(V0)
         self.reset()
 
@@ -207,12 +204,12 @@ class Vehicle:
         """Back to the initial speed (or V0); outputs evaluated at omega = G V_v/R_w (no slip)."""
         if V0 is not None:
             self._V0 = float(V0)
-        self._vs[K.S_V_V] = self._V0
-        self._evaluate(self._V0 / self._vc[K.V_R])
+        self.vh[K.S_V_V] = self._V0
+        self._evaluate(self._V0 / self.vh[K.V_R])
 
     def _evaluate(self, omega: float) -> None:
         """Outputs at the current state without advancing (used by reset)."""
-        vs, vc = self._vs, self._vc
+        vs = vc = self.vh
         p = self.params
         B, C, D, E = p.B, p.C, p.D, p.E
         V = float(vs[K.S_V_V])
@@ -243,11 +240,11 @@ class Vehicle:
         exponential-Euler sub-steps, see module docstring); T_L is the tyre-force reaction at the
         motor shaft (eq. 12 referred through the gear). Compiled: :func:`.ev_kernel.vehicle_step`.
         """
-        return K.vehicle_step(self._vs, self._vc, omega, Ts)
+        return K.vehicle_step(self.vh, omega, Ts)
 
 
 def _output(i: int, doc: str):
-    return property(lambda self: float(self._vs[i]), doc=doc)
+    return property(lambda self: float(self.vh[i]), doc=doc)
 
 
 for _name, _i, _doc in (

@@ -8,9 +8,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from imftc_common.checks import is_finite_number
+from imftc_control import controller_kernel as K
 from imftc_control.ftc import FaultTolerance, FTCParams
-from imftc_control.iolc import IOLC, IOLCParams, limit_voltage
+from imftc_control.iolc import IOLC, IOLCParams
 
 N_FTC_FIELDS = 16   # contract.FTC.fields (this core module does not import the ROS contract)
 
@@ -26,26 +29,44 @@ class DriveController:
         self.iolc = IOLC(motor, Ts, iolc)
         self.ftc = FaultTolerance(ftc, Ts, motor.coefficients())
         self.u_max = iolc.Vdc / math.sqrt(3.0)
-        self._arm_steps = int(round(ftc.arm_delay / Ts))
-        self._settled = 0            # steps with a constant, non-zero flux reference
+        ci = np.zeros(K.CI_LEN, np.int64)
+        # detection is armed after arm_delay of constant, non-zero flux reference (CI_SETTLED)
+        ci[K.CI_ARM_STEPS] = int(round(ftc.arm_delay / Ts))
+        # the arrays of controller_kernel.controller_step after its positions (ix)
+        self.core_args = (np.array([self.u_max]), ci, np.zeros(5), self.iolc._kc,
+                          self.iolc._st, self.iolc._out, *self.ftc.kernel_args)
+        ix = np.zeros(K.IX_LEN, np.int64)      # step()'s own order (the arguments' order)
+        for base, n in ((K.IX_EST, 5), (K.IX_MEAS, 3), (K.IX_REF, 6), (K.IX_VOLT, 3),
+                        (K.IX_FTC, N_FTC_FIELDS)):
+            ix[base:base + n] = np.arange(n)
+        self._args = (ix, *self.core_args)
+        self._io = (np.zeros(5), np.zeros(3), np.zeros(6), np.zeros(3), np.zeros(N_FTC_FIELDS))
 
     def step(self, x_hat, i_pred, y, ref):
         """x_hat: 5 estimated states at t_k; i_pred: the observer's a-priori current (recorded,
-        not used: see FaultTolerance); y: raw measured current."""
-        # ref = (omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref)
-        self._settled = self._settled + 1 if (ref[4] == 0.0 and ref[3] > 0.0) else 0
-        ftc = self.ftc.step(y[0], y[1], x_hat, self._settled > self._arm_steps, y[2])
-        u_a, u_b = self.iolc.step(x_hat, ref)
-        u_a, u_b, _ = limit_voltage(u_a + ftc.u_ad[0], u_b + ftc.u_ad[1], self.u_max)
-        ftc.hold(x_hat, u_a, u_b)
+        not used: see FaultTolerance); y: raw measured current (alpha, beta, zero sequence);
+        ref = (omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref).
+        Compiled: controller_kernel.controller_step."""
+        e, m, r, v, f = self._io
+        e[:] = x_hat[:5]
+        m[:] = y
+        r[:] = ref
+        code = K.controller_step(e, m, r, v, f, *self._args)
+        while code:
+            self.event(code)
+            code = K.controller_step(e, m, r, v, f, *self._args)
+        u_a, u_b, _ = v.tolist()
         return u_a, u_b
 
+    def event(self, code: int) -> None:
+        """The Python work the kernel asked for before it resumes (the FTC's, rare)."""
+        self.ftc.event(code)
+
     def ftc_values(self):
-        """Values of the /control/ftc message, in contract.FTC.fields order."""
-        f = self.ftc
-        return (f.residual, 1.0 if f.detected else 0.0, f.f_hat[0], f.f_hat[1],
-                f.f_next[0], f.f_next[1], f.d_next[0], f.d_next[1], f.u_ad[0], f.u_ad[1],
-                float(f.mode), float(f.phase if f.params.enabled else 0)) + f.identified_hz(4)
+        """Values of the /control/ftc message, in contract.FTC.fields order: residual,
+        detected, f_hat a/b, f_next a/b, d_next a/b, u_ad a/b, mode, phase (0 with FTC
+        disabled), f1-f4_hz (ftc_kernel.ftc_values)."""
+        return self.ftc.values()
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,6 @@ What the paper gives and what we do (docs/ftc.md has the full argument):
 """
 from __future__ import annotations
 
-import collections
 import math
 from dataclasses import dataclass
 
@@ -35,7 +34,7 @@ import numpy as np
 
 from imftc_common import contract as C
 from imftc_common.checks import is_finite_number
-from . import ftc_kernel
+from . import ftc_kernel as K
 
 
 
@@ -206,6 +205,7 @@ class HarmonicFaultEstimator:
         self._M = self.Phi - np.outer(self.Phi @ self.L, self.Theta)   # psi -> Phi (I - L Theta) psi
         self._PL = self.Phi @ self.L
         self._thl = float(self.Theta @ self.L)
+        self._tmp = np.zeros(n)
         self._out = np.zeros(4)
 
     def reset(self) -> None:
@@ -214,9 +214,9 @@ class HarmonicFaultEstimator:
     def step(self, z_alpha: float, z_beta: float):
         """Update with the fault measurement at t_k; returns (f_k|k alpha, beta, f_k+1|k alpha, beta)."""
         # prior = psi Theta, post = prior + (z - prior) Theta L, psi <- psi M^T + z (Phi L)^T,
-        # next = psi Theta: compiled (ftc_kernel.harmonic_step), psi updated in place
-        ftc_kernel.harmonic_step(self.psi, self._M, self._PL, self.Theta, self._thl,
-                                 z_alpha, z_beta, self._out)
+        # next = psi Theta: compiled (ftc_kernel.harmonic_update), psi updated in place
+        K.harmonic_update(self.psi, self._M, self._PL, self.Theta, self._thl, self.psi.shape[1],
+                          z_alpha, z_beta, self._tmp, self._out)
         return tuple(self._out.tolist())
 
 
@@ -248,9 +248,10 @@ class PhasorFaultEstimator:
                 P = Pn
                 break
             P = Pn
-        self.L = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+        self.L = np.ascontiguousarray(P @ H.T @ np.linalg.inv(H @ P @ H.T + R))
         self.Phi, self.H = Phi, H
         self.psi = np.zeros(n)           # a-priori state for the current sample
+        self._post = np.zeros(n)
         self._out = np.zeros(4)
 
     def reset(self) -> None:
@@ -259,8 +260,9 @@ class PhasorFaultEstimator:
     def step(self, z_alpha: float, z_beta: float):
         """Update with the fault measurement at t_k; returns (f_k|k alpha, beta, f_k+1|k alpha, beta)."""
         # post_state = psi + L (z - H psi), post = H post_state, psi <- Phi post_state,
-        # next = H psi: compiled (ftc_kernel.phasor_step), psi updated in place
-        ftc_kernel.phasor_step(self.psi, self.L, self.Phi, self.H, z_alpha, z_beta, self._out)
+        # next = H psi: compiled (ftc_kernel.phasor_update), psi updated in place
+        K.phasor_update(self.psi, self.L, self.Phi, self.H, z_alpha, z_beta, self._post,
+                        self._out)
         return tuple(self._out.tolist())
 
 
@@ -325,35 +327,48 @@ def identify_tones(z, Ts: float, max_tones: int, a_min: float, f_stator: float =
 
 class AutoHarmonicEstimator:
     """``frequencies_hz: auto``: identify the fault tones online, then estimate them with the
-    per-channel exosystem observer (HarmonicFaultEstimator) on the identified frequencies.
+    per-channel exosystem observer (HarmonicFaultEstimator's) on the identified frequencies.
 
     Not in the paper (issue 8: a real drive does not know the frequencies of a sensor fault).
     Choice, docs/ftc.md: spectral identification (identify_tones) on the residual recorded
     after detection, first after ident_window, then every IDENT_REFINE_PERIOD on the last
     IDENT_MAX_WINDOW seconds recorded since the last rebuild (frequency resolution and accuracy
     grow with the record), the estimator rebuilt when a frequency moves by more than
-    IDENT_RETUNE, keeping the states of
-    the tones it keeps (each tone's pair is its current sin/cos value, continuous across a small
-    retune). Before the first identification only the offset state (include_dc) acts.
-    Same step() contract as HarmonicFaultEstimator.
+    IDENT_RETUNE, keeping the states of the tones it keeps (each tone's pair is its current
+    sin/cos value, continuous across a small retune). Before the first identification only the
+    offset state (include_dc) acts.
+
+    The per-sample part (recording the residual, the estimator step) is compiled
+    (ftc_kernel.ftc_step); the estimator's arrays are preallocated for max_tones, the record is
+    a ring of IDENT_MAX_WINDOW seconds, and :meth:`identify` (numpy FFT) runs as the step's
+    event (ftc_kernel.EV_IDENTIFY), rebuilding the arrays in place.
     """
 
-    def __init__(self, params: FTCParams, Ts: float):
+    def __init__(self, params: FTCParams, Ts: float, fs, si):
         self.params = params
         self.Ts = Ts
         self.n_win = max(16, int(round(params.ident_window / Ts)))
         self.n_refine = max(self.n_win, int(round(IDENT_REFINE_PERIOD / Ts)))
         self.n_max = int(round(IDENT_MAX_WINDOW / Ts))
+        self._dc = 1 if params.include_dc else 0
+        n = self._dc + 2 * params.max_tones
+        self.psi = np.zeros((2, n))      # the first si[SI_N_EST] states are in use
+        self.M = np.zeros((n, n))
+        self.PL = np.zeros(n)
+        self.Theta = np.zeros(n)
+        self.tmp = np.zeros(n)
+        self._out = np.zeros(4)
+        self.buf = np.zeros(self.n_max, complex)   # residual record (ring)
+        self._fs, self._si = fs, si      # FaultTolerance's state arrays
         self.reset()
 
     def reset(self) -> None:
         self.freqs = ()
         self.amplitudes = ()
-        self.inner = self._build(())
-        self.collecting = False
-        self._buf = []
-        self._since = 0
-        self.f_stator = None
+        self._load(self._build(()))
+        si = self._si
+        si[K.SI_COLLECTING] = si[K.SI_SINCE] = si[K.SI_BUF_POS] = si[K.SI_BUF_CNT] = 0
+        si[K.SI_NFREQS] = si[K.SI_HAS_FSTATOR] = 0
 
     def _build(self, freqs):
         if not freqs and not self.params.include_dc:
@@ -362,26 +377,54 @@ class AutoHarmonicEstimator:
         return HarmonicFaultEstimator(dataclasses.replace(self.params, frequencies_hz=freqs),
                                       self.Ts)
 
-    def start(self) -> None:
-        """Detection latched: record the residual from now on."""
-        self.collecting = True
-        self._buf = []
-        self._since = 0
+    def _load(self, est) -> None:
+        """The estimator's matrices into the preallocated arrays (same objects), state zero."""
+        self.psi[:] = 0.0
+        self.M[:] = 0.0
+        self.PL[:] = 0.0
+        self.Theta[:] = 0.0
+        n = 0 if est is None else est.psi.shape[1]
+        if est is not None:
+            self.M[:n, :n] = est._M
+            self.PL[:n] = est._PL
+            self.Theta[:n] = est.Theta
+            self._fs[K.S_THL] = est._thl
+        self._si[K.SI_N_EST] = n
+
+    @property
+    def collecting(self) -> bool:
+        """Detection latched: the residual is being recorded."""
+        return bool(self._si[K.SI_COLLECTING])
+
+    @property
+    def f_stator(self):
+        """Stator frequency of the last step (Hz), None before the first period."""
+        return float(self._fs[K.S_F_STATOR]) if self._si[K.SI_HAS_FSTATOR] else None
+
+    def record(self):
+        """The recorded residual z_alpha + j z_beta, oldest first (a new array)."""
+        cnt, pos = self._si[K.SI_BUF_CNT], self._si[K.SI_BUF_POS]
+        if cnt < self.n_max:
+            return self.buf[:cnt].copy()
+        return np.concatenate((self.buf[pos:], self.buf[:pos]))
 
     def _tones(self, z):
         return tuple(sorted(identify_tones(z, self.Ts, self.params.max_tones,
                                            self.params.tone_min_amplitude, self.f_stator)))
 
-    def _identify(self) -> None:
-        tones = self._tones(self._buf)
+    def identify(self) -> None:
+        """The event of ftc_kernel.EV_IDENTIFY: tones of the record, estimator rebuilt on them
+        if they moved."""
+        buf = self.record()
+        tones = self._tones(buf)
         freqs = tuple(f for f, _ in tones)
-        if self.freqs and len(self._buf) >= 2 * self.n_win:
+        if self.freqs and len(buf) >= 2 * self.n_win:
             # refinement only on a stationary record: while the compensation converges it
             # changes the observer's own error at the tones (part of the residual), the record
             # is not one tone and its peak is pulled (EKF: 13 Hz read as 12.73 Hz at 1 s).
             # Both halves must give the same frequencies within IDENT_STATIONARY.
-            h = len(self._buf) // 2
-            a, b = self._tones(self._buf[:h]), self._tones(self._buf[h:])
+            h = len(buf) // 2
+            a, b = self._tones(buf[:h].copy()), self._tones(buf[h:].copy())
             if len(a) != len(freqs) or len(b) != len(freqs) or any(
                     abs(x[0] - y[0]) > IDENT_STATIONARY * y[0] for x, y in zip(a, b)):
                 return
@@ -390,83 +433,60 @@ class AutoHarmonicEstimator:
         self.amplitudes = tuple(a for _, a in tones)
         if same:
             return
-        old, old_f = self.inner, self.freqs
-        self.inner = self._build(freqs)
+        old_n, old_f = self._si[K.SI_N_EST], self.freqs
+        old_psi = self.psi.copy()
+        new = self._build(freqs)
+        self._load(new)
         self.freqs = freqs
-        if not old_f and self.inner is not None:
+        self._si[K.SI_NFREQS] = len(freqs)
+        self._fs[K.S_FREQ:K.S_FREQ + len(freqs)] = freqs
+        if new is None:
+            return
+        n = self._si[K.SI_N_EST]
+        if not old_f:
             # first tones: replay the record so the estimator starts where it would be had it
             # known the frequencies from the detection on (its time constant, ~0.3 s at
             # q = 1e-6, is of the order of the record)
-            for z in self._buf:
-                self.inner.step(z.real, z.imag)
-        elif old is not None and self.inner is not None:
-            dc = 1 if self.params.include_dc else 0
-            self.inner.psi[:, :dc] = old.psi[:, :dc]
+            K.harmonic_replay(self.psi, self.M, self.PL, self.Theta, self._fs[K.S_THL], n,
+                              buf, self.tmp, self._out)
+        elif old_n > 0:
+            dc = self._dc
+            self.psi[:, :dc] = old_psi[:, :dc]
             for i, fn in enumerate(freqs):      # keep the state of a tone that stays
                 for j, fo in enumerate(old_f):
                     if abs(fn - fo) <= 0.05 * fo:
-                        self.inner.psi[:, dc + 2 * i:dc + 2 * i + 2] = \
-                            old.psi[:, dc + 2 * j:dc + 2 * j + 2]
-
-    def step(self, z_alpha: float, z_beta: float):
-        if self.collecting:
-            self._buf.append(complex(z_alpha, z_beta))
-            if len(self._buf) > self.n_max:
-                del self._buf[0]
-            self._since += 1
-            if self._since >= (self.n_refine if self.freqs else self.n_win):
-                self._since = 0
-                self._identify()
-        if self.inner is None:
-            return 0.0, 0.0, 0.0, 0.0
-        return self.inner.step(z_alpha, z_beta)
+                        self.psi[:, dc + 2 * i:dc + 2 * i + 2] = \
+                            old_psi[:, dc + 2 * j:dc + 2 * j + 2]
 
 
 class SensorFaultClass:
     """``fault_class: sensor`` (eq. 6-7, 41-42): the exosystem estimator reconstructs the
     fault from the residual r = y - i_model; once detected, its one-step prediction f_next
-    corrects the next measurement before the observer uses it."""
+    corrects the next measurement before the observer uses it (ftc_kernel.ftc_step_b)."""
 
     name = 'sensor'
     mode = C.FTC_MODES.index('sensor_exosystem')
-
-    @staticmethod
-    def reconstruct(ftc, y_a, y_b, r_a, r_b, w_a, w_b, active) -> None:
-        fa, fb, na, nb = ftc.estimator.step(r_a, r_b)
-        ftc.f_hat = (fa, fb)
-        ftc.f_next = (na, nb) if active else (0.0, 0.0)
-        ftc._y_prev = (y_a - ftc.f_next[0], y_b - ftc.f_next[1])
+    kernel = K.CLASS_SENSOR
 
 
 class DynamicsFaultClass:
     """``fault_class: dynamics`` (eq. 1 f_s, 43): the estimator's measurement is the one-step
     prediction error of the current from the previous MEASURED current (over Ts: A/s) plus the
     disturbance the plant model already used; once detected, its prediction d_next is
-    compensated by u_ad = -d_next/g (eq. 43) and told to the observer."""
+    compensated by u_ad = -d_next/g (eq. 43) and told to the observer (ftc_kernel.ftc_step_a/b)."""
 
     name = 'dynamics'
     mode = C.FTC_MODES.index('dynamics_compensation')
-
-    @staticmethod
-    def reconstruct(ftc, y_a, y_b, r_a, r_b, w_a, w_b, active) -> None:
-        Ad, Bd = ftc.Ad, ftc.Bd
-        p_a = y_a - (Ad * ftc._y_prev[0] + Bd * w_a)
-        p_b = y_b - (Ad * ftc._y_prev[1] + Bd * w_b)
-        d_a, d_b = ftc.d_next                                # what the plant model used
-        fa, fb, na, nb = ftc.estimator.step(d_a + p_a / ftc.Ts, d_b + p_b / ftc.Ts)
-        ftc.f_hat = (fa, fb)
-        if active:
-            ftc.d_next = (na, nb)
-            ftc.u_ad = (-na / ftc.g, -nb / ftc.g)            # eq. 43
-        else:
-            ftc.d_next = (0.0, 0.0)
-            ftc.u_ad = (0.0, 0.0)
-        ftc._y_prev = (y_a, y_b)
+    kernel = K.CLASS_DYNAMICS
 
 
-# the FTC's fault classes, registered once: ftc.fault_class names one, FaultTolerance.step
-# hands the reconstruction to it, /control/ftc's mode is its FTC_MODES entry
+# the FTC's fault classes, registered once: ftc.fault_class names one, the FTC kernel does its
+# reconstruction, /control/ftc's mode is its FTC_MODES entry
 FAULT_CLASSES = {c.name: c for c in (SensorFaultClass, DynamicsFaultClass)}
+
+
+def _pair(i):
+    return property(lambda self: (float(self.fs[i]), float(self.fs[i + 1])))
 
 
 class FaultTolerance:
@@ -497,6 +517,10 @@ class FaultTolerance:
     Stability of the measurement-correction loop (see FTCParams.q): the estimator's gain at
     the stator fundamental must be small, since there the residual carries the observer's own
     flux/speed error, not the fault.
+
+    The per-sample computation is compiled (ftc_kernel: ftc_step, ftc_hold, ftc_values) on
+    the arrays of ``kernel_args`` (created here once, updated in place); the attributes below
+    read them.
     """
 
     def __init__(self, params: FTCParams, Ts: float, coeffs):
@@ -505,53 +529,89 @@ class FaultTolerance:
         self.Ts = Ts
         self.c = coeffs
         self.g = coeffs.g
-        self._set_kappa(1.0)
         self.fault_class = FAULT_CLASSES[params.fault_class]
+        fc = np.zeros(K.F_LEN)
+        fc[K.F_A1], fc[K.F_A2], fc[K.F_A3] = coeffs.a1, coeffs.a2, coeffs.a3
+        fc[K.F_P], fc[K.F_G], fc[K.F_TS] = coeffs.p, coeffs.g, Ts
+        fc[K.F_THRESHOLD], fc[K.F_ZTHR] = params.threshold, params.zero_threshold
+        fc[K.F_GAMMA_R] = params.gamma_r
+        fc[K.F_ISO_PRE_THR] = ISO_PRE_ZERO * params.zero_threshold
+        fc[K.F_H] = 0.5 * 3.0 ** 0.5
+        fc[K.F_HALF_ZTHR] = 0.5 * params.zero_threshold
+        fc[K.F_TWO_PI_TS] = 2.0 * math.pi * Ts
+        fc[K.F_TWO] = 2.0
+        ic = np.zeros(K.FI_LEN, np.int64)
+        ic[K.FI_N_CONFIRM] = params.n_confirm
+        ic[K.FI_ISO_STEPS] = max(1, int(round(params.isolation_window / Ts)))
+        ic[K.FI_ENABLED] = 1 if params.enabled else 0
+        ic[K.FI_AUTO] = 1 if params.auto else 0
+        ic[K.FI_KIND] = K.KIND_PHASOR if (params.phasor and not params.auto) else K.KIND_HARMONIC
+        ic[K.FI_CLASS] = self.fault_class.kernel
+        ic[K.FI_CLASS_MODE] = self.fault_class.mode
+        max_tones = params.max_tones if params.auto else 0
+        self.fs = fs = np.zeros(K.S_FREQ + max(1, max_tones))
+        self.si = si = np.zeros(K.SI_LEN, np.int64)
+        harmonic = ph = None
         if params.auto:
-            self.estimator = AutoHarmonicEstimator(params, Ts)
+            self.estimator = harmonic = AutoHarmonicEstimator(params, Ts, fs, si)
+            ic[K.FI_N_WIN], ic[K.FI_N_REFINE] = harmonic.n_win, harmonic.n_refine
+            ic[K.FI_N_MAX] = harmonic.n_max
+            ic[K.FI_MAX_TONES] = params.max_tones
+            h_arrays = (harmonic.psi, harmonic.M, harmonic.PL, harmonic.Theta, harmonic.tmp)
         elif params.phasor:
-            self.estimator = PhasorFaultEstimator(params, Ts)
+            self.estimator = ph = PhasorFaultEstimator(params, Ts)
         else:
-            self.estimator = HarmonicFaultEstimator(params, Ts)
+            self.estimator = e = HarmonicFaultEstimator(params, Ts)
+            h_arrays = (e.psi, e._M, e._PL, e.Theta, e._tmp)
+        if ph is None:
+            p_arrays = (np.zeros(1), np.zeros((1, 2)), np.zeros((1, 1)), np.zeros((2, 1)),
+                        np.zeros(1))
+        else:
+            p_arrays = (ph.psi, ph.L, ph.Phi, ph.H, ph._post)
+            h_arrays = (np.zeros((2, 1)), np.zeros((1, 1)), np.zeros(1), np.zeros(1),
+                        np.zeros(1))
+        buf = harmonic.buf if params.auto else np.zeros(1, complex)
+        self._xs = np.zeros(5)           # x_hat handed to step/hold
+        self._rec = np.zeros(16)         # values()
+        self._pos = np.arange(16, dtype=np.int64)
+        self.kernel_args = (fc, ic, fs, si, np.zeros((ISO_PRE_SAMPLES, 3)), buf, *h_arrays,
+                            *p_arrays, np.zeros(4))
         self.reset()
 
-    def _set_kappa(self, kappa: float) -> None:
-        """Model resistances Rs, Rr = kappa x nominal: a1, a2 scale with kappa; exact ZOH
-        discretisation of di/dt = a1 i + w (w held): i+ = Ad i + Bd w."""
-        a1 = self.c.a1 * kappa
-        self.kappa = kappa
-        self._a2 = self.c.a2 * kappa
-        self.Ad = math.exp(a1 * self.Ts)
-        self.Bd = (self.Ad - 1.0) / a1
-
     def reset(self) -> None:
+        """Back to the state at construction (arrays kept: same objects)."""
+        fc, _, fs, si = self.kernel_args[:4]
+        fs[:] = 0.0
+        si[:] = 0
+        si[K.SI_ISO_N] = -1              # not isolating
+        K.set_kappa(1.0, fc, fs)
         self.estimator.reset()
-        self.phase = 0
-        self._iso_n = -1             # samples into the isolation window (-1: not isolating)
-        self._iso_score = [0.0, 0.0, 0.0]
-        self._iso_zero = 0.0
-        self._iso_pre = collections.deque(maxlen=ISO_PRE_SAMPLES)
-        self.count0 = 0
-        self._set_kappa(1.0)
-        self._sens = (0.0, 0.0)      # d i_model / d kappa (A per unit kappa)
-        self.count = 0
-        self.detected = False
-        self.residual = 0.0
-        self.i_model = (0.0, 0.0)
-        self._w = (0.0, 0.0)         # voltage + disturbance forcing over the period (A/s)
-        self._x_prev = None          # estimate at the start of the period
-        self._y_prev = (0.0, 0.0)
-        self.f_hat = (0.0, 0.0)      # sensor-fault estimate at t_k
-        self.f_next = (0.0, 0.0)     # predicted sensor fault at t_k+1 (measurement correction)
-        self.d_next = (0.0, 0.0)     # dynamics-fault estimate for [t_k, t_k+1] (A/s)
-        self.u_ad = (0.0, 0.0)       # eq. 43 additional voltage for [t_k, t_k+1]
+        if not self.params.auto:
+            si[K.SI_N_EST] = self.estimator.psi.shape[-1]
+            if not self.params.phasor:
+                fs[K.S_THL] = self.estimator._thl
 
-    def _emf(self, x):
-        """Flux/speed part of eq. 2 rows 1-2: a2 phi_r + a3 p omega J phi_r (A/s)."""
-        c = self.c
-        w_e = c.p * x[4]
-        a2 = self._a2
-        return (a2 * x[2] + c.a3 * w_e * x[3], a2 * x[3] - c.a3 * w_e * x[2])
+    # what the kernel keeps, read back (the /control/ftc record: values())
+    residual = property(lambda self: float(self.fs[K.S_RESIDUAL]))
+    detected = property(lambda self: bool(self.si[K.SI_DETECTED]))
+    phase = property(lambda self: int(self.si[K.SI_PHASE]))     # isolated sensor: 0, 1-3 = a-c
+    count = property(lambda self: int(self.si[K.SI_COUNT]))
+    kappa = property(lambda self: float(self.fs[K.S_KAPPA]))
+    Ad = property(lambda self: float(self.fs[K.S_AD]))
+    Bd = property(lambda self: float(self.fs[K.S_BD]))
+    f_hat = _pair(K.S_FH_A)            # sensor-fault estimate at t_k
+    f_next = _pair(K.S_FN_A)           # predicted sensor fault at t_k+1 (measurement correction)
+    d_next = _pair(K.S_DN_A)           # dynamics-fault estimate for [t_k, t_k+1] (A/s)
+    u_ad = _pair(K.S_UAD_A)            # eq. 43 additional voltage for [t_k, t_k+1]
+
+    @property
+    def i_model(self):
+        """The open-loop current model at t_k (A)."""
+        return float(self.fs[K.S_IM_A]), float(self.fs[K.S_IM_B])
+
+    @i_model.setter
+    def i_model(self, v) -> None:
+        self.fs[K.S_IM_A], self.fs[K.S_IM_B] = v
 
     def step(self, y_a: float, y_b: float, x_hat, armed: bool = True, y_0: float = 0.0):
         """Advance one sample with the raw measured current y at t_k and the estimate at t_k.
@@ -559,134 +619,48 @@ class FaultTolerance:
         The flux rotates by p*omega*Ts per period (0.056 rad at 140 rad/s, Ts = 200 us): holding
         the estimate of t_k-1 over the period would bias the model by ~0.3 A, so the back-EMF is
         averaged over the two ends of the period (trapezoid, second order); the voltage is
-        exactly held (ZOH, as the inverter applies it).
+        exactly held (ZOH, as the inverter applies it). Compiled: ftc_kernel.ftc_step.
         """
-        Ad, Bd = self.Ad, self.Bd
-        e1 = self._emf(x_hat)
-        e0 = self._emf(self._x_prev) if self._x_prev is not None else e1
-        w_a = self._w[0] + 0.5 * (e0[0] + e1[0])
-        w_b = self._w[1] + 0.5 * (e0[1] + e1[1])
-        # open-loop model (both fault classes): residual and detection, eq. 39
-        m_a = Ad * self.i_model[0] + Bd * w_a
-        m_b = Ad * self.i_model[1] + Bd * w_b
-        self.i_model = (m_a, m_b)
-        r_a = y_a - m_a
-        r_b = y_b - m_b
-        self.residual = abs(r_a) + abs(r_b)                      # eq. 39
-        if self.params.gamma_r > 0 and not self.detected:
-            self._adapt_kappa(r_a, r_b, x_hat)
-        zthr = self.params.zero_threshold
-        if not self.detected:
-            self.count = self.count + 1 if (armed and self.residual > self.params.threshold) \
-                else 0
-            if zthr > 0:
-                self.count0 = self.count0 + 1 if (armed and abs(y_0) > zthr) else 0
-            self.detected = (self.count >= self.params.n_confirm
-                             or self.count0 >= self.params.n_confirm)
-            if self.detected and zthr > 0:
-                self._iso_n = 0
-            if self.detected and self.params.auto:
-                self.estimator.start()
-        if zthr > 0 and (self._iso_n >= 0 or not self.detected):
-            self._isolate(y_a, y_b, y_0, m_a, m_b)
-        if self.params.auto:
-            self.estimator.f_stator = self._stator_frequency(x_hat)
-        # while isolating and once a phase sensor is isolated the exosystem correction is off:
-        # the observer stage rebuilds the current from the two healthy sensors instead
-        active = self.params.enabled and self.detected and self._iso_n < 0 and not self.phase
-        self.fault_class.reconstruct(self, y_a, y_b, r_a, r_b, w_a, w_b, active)
+        xs = self._xs
+        xs[0], xs[1], xs[2], xs[3], xs[4] = x_hat[0], x_hat[1], x_hat[2], x_hat[3], x_hat[4]
+        a = self.kernel_args
+        armed = bool(armed)
+        code = K.ftc_step(y_a, y_b, y_0, xs, armed, *a)
+        while code:
+            self.event(code)
+            code = K.ftc_step(y_a, y_b, y_0, xs, armed, *a)
         return self
 
-    def _isolate(self, y_a, y_b, y_0, m_a, m_b) -> None:
-        """Which phase sensor (not in the paper; issue 8). Per phase x, d_x = sensor reading
-        - model phase current (inverse Clarke of the current model; the readings are inverse
-        Clarke of (y_a, y_b) + i_0). A fault on sensor x alone gives d_x = e_x = 3 i_0 and
-        d_y = model error on the two others, so the score of hypothesis x,
-        (d_x - 3 i_0)^2 + sum_{y != x} d_y^2, summed over isolation_window, is smallest for the
-        faulty sensor: the zero sequence says THAT one sensor is wrong and by how much, the
-        model residual says WHICH. If the mean |i_0| stays below zero_threshold / 2 the fault
-        is common to the three sensors (the paper's alpha-beta fault): no phase, the
-        exosystem path."""
-        h = 0.5 * 3.0 ** 0.5
-        r = (y_a - m_a, -0.5 * (y_a - m_a) + h * (y_b - m_b), -0.5 * (y_a - m_a) - h * (y_b - m_b))
-        d = (r[0] + y_0, r[1] + y_0, r[2] + y_0)
-        e = 3.0 * y_0
-        sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-        s3 = [(d[x] - e) ** 2 + sq - d[x] * d[x] for x in range(3)]
-        if self._iso_n < 0:
-            # not detected yet: remember the recent samples that already carry a zero
-            # sequence. The observer starts to explain the measured (faulty) current as soon
-            # as the fault appears, and the current model it drives follows: the phase pattern
-            # fades (fully absorbed, every d_x = i_0 and the hypotheses tie). A fault that
-            # grows from zero (a harmonic, a stuck sensor) is detected late, so its earliest
-            # samples are the informative ones.
-            if abs(y_0) > ISO_PRE_ZERO * self.params.zero_threshold:
-                self._iso_pre.append(s3)
-            else:
-                self._iso_pre.clear()
-            return
-        if self._iso_n == 0:
-            for p in self._iso_pre:
-                for x in range(3):
-                    self._iso_score[x] += p[x]
-        sc = self._iso_score
-        for x in range(3):
-            sc[x] += s3[x]
-        self._iso_zero += abs(y_0)
-        self._iso_n += 1
-        if self._iso_n >= max(1, int(round(self.params.isolation_window / self.Ts))):
-            if self._iso_zero / self._iso_n > 0.5 * self.params.zero_threshold:
-                self.phase = 1 + min(range(3), key=sc.__getitem__)
-            self._iso_n = -1
+    def event(self, code: int) -> None:
+        """The Python work a kernel step asked for (ftc_kernel.EV_*), before it resumes."""
+        if code == K.EV_IDENTIFY:
+            self.estimator.identify()
+        else:
+            raise ValueError(f'FaultTolerance.event: unknown event code {code}')
 
     @property
     def mode(self) -> int:
         """/control/ftc mode (contract.FTC_MODES): 0 monitoring (nothing detected or FTC
         disabled), 1 sensor-fault exosystem correction, 2 dynamics compensation (eq. 43),
         3 two-sensor operation (a phase sensor isolated)."""
-        if not (self.detected and self.params.enabled):
-            return 0
-        if self.phase:     # isolated phase sensor: 0 none, 1-3 = a-c
-            return 3
-        return self.fault_class.mode
+        return int(self.values()[10])
+
+    def values(self):
+        """The /control/ftc record (ftc_kernel.ftc_values), in contract.FTC.fields order as
+        DriveController.ftc_values documents it."""
+        fc, ic, fs, si = self.kernel_args[:4]
+        K.ftc_values(self._rec, self._pos, 0, fc, ic, fs, si)
+        return tuple(self._rec.tolist())
 
     def identified_hz(self, n: int):
         """The first n identified fault frequencies (auto mode), zero-padded."""
         f = tuple(self.estimator.freqs) if self.params.auto else ()
         return (f + (0.0,) * n)[:n]
 
-    def _stator_frequency(self, x):
-        """Electrical frequency of the estimated rotor flux (Hz), from its rotation over the
-        period: the guard band of identify_tones."""
-        x0 = self._x_prev
-        if x0 is None:
-            return None
-        cross = x0[2] * x[3] - x0[3] * x[2]
-        dot = x0[2] * x[2] + x0[3] * x[3]
-        return math.atan2(cross, dot) / (2.0 * math.pi * self.Ts)
-
-    def _adapt_kappa(self, r_a: float, r_b: float, x_hat) -> None:
-        """Output-error gradient on the model's resistance factor (not in the paper; the
-        sensitivity method of parameter estimation for fault detection, Isermann, Automatica
-        20(4) 1984): s = d i_model/d kappa obeys s+ = Ad s + Bd (a1 i_model + a2 phi_hat)
-        (nominal a1, a2: every resistance term scales with kappa), the residual is ~ dkappa s,
-        and kappa += gamma_r Ts Re(r s)/(|s|^2 + s0^2), s0 = 0.1 A, removes dkappa at the rate
-        gamma_r whatever the current level. Called before the detection latch, with the
-        residual of this sample (r has not yet seen the new kappa)."""
-        c = self.c
-        m_a, m_b = self.i_model
-        s_a, s_b = self._sens
-        s_a = self.Ad * s_a + self.Bd * (c.a1 * m_a + c.a2 * x_hat[2])
-        s_b = self.Ad * s_b + self.Bd * (c.a1 * m_b + c.a2 * x_hat[3])
-        self._sens = (s_a, s_b)
-        k = self.kappa + (self.params.gamma_r * self.Ts * (r_a * s_a + r_b * s_b)
-                          / (s_a * s_a + s_b * s_b + 0.01))
-        self._set_kappa(min(3.0, max(0.5, k)))
-
     def hold(self, x_hat, u_a: float, u_b: float) -> None:
         """Remember what acts over [t_k, t_k+1]: the voltage applied (eq. 43 part included),
         the disturbance the model assumes (d_next, dynamics mode) and the estimate at t_k."""
-        g = self.c.g
-        d_a, d_b = self.d_next
-        self._w = (g * u_a + d_a, g * u_b + d_b)
-        self._x_prev = x_hat
+        xs = self._xs
+        xs[0], xs[1], xs[2], xs[3], xs[4] = x_hat[0], x_hat[1], x_hat[2], x_hat[3], x_hat[4]
+        fc, _, fs, si = self.kernel_args[:4]
+        K.ftc_hold(xs, u_a, u_b, fc, fs, si)

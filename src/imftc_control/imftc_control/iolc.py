@@ -215,8 +215,11 @@ class IOLC:
         kc[K.C_INV1], kc[K.C_INV2], kc[K.C_HALF_TS] = self._inv1, self._inv2, self._half_Ts
         kc[K.C_VMAX], kc[K.C_TS] = self.Vmax, self.Ts
         kc[K.C_INTEGRAL] = 1.0 if params.integral else 0.0
+        kc[K.C_Y1_OFF], kc[K.C_RS], kc[K.C_LM] = self._y1_off, motor.Rs, motor.Lm
+        kc[K.C_KB] = self._Kb
+        kc[K.C_I_FLOOR] = _BUILDUP_FLUX_FACTOR * params.phi_min
         self._kc = kc
-        self._st = np.zeros(2)           # integrator states z_phi, z_w (the kernel's)
+        self._st = np.zeros(K.STATE_LEN)  # the kernel's: integrators, build-up, saturated, y1, y2
         self._out = np.zeros(3)
         self.reset()
 
@@ -238,6 +241,20 @@ class IOLC:
     def z_w(self, v: float) -> None:
         self._st[K.S_ZW] = v
 
+    def _flag(i):
+        return property(lambda self: bool(self._st[i]),
+                        lambda self, v: self._st.__setitem__(i, 1.0 if v else 0.0))
+
+    def _value(i):
+        return property(lambda self: float(self._st[i]),
+                        lambda self, v: self._st.__setitem__(i, v))
+
+    buildup = _flag(K.S_BUILDUP)      # flux-build-up law active
+    saturated = _flag(K.S_SAT)        # voltage limited on the last step
+    y1 = _value(K.S_Y1)               # |phi_r|^2 of the last step (Wb^2)
+    y2 = _value(K.S_Y2)               # omega of the last step (rad/s)
+    del _flag, _value
+
     def reset(self) -> None:
         """Clear integrators and flags (back to the build-up law until |phi_r| >= phi_min)."""
         self.z_phi = 0.0
@@ -247,42 +264,11 @@ class IOLC:
         self.y1 = 0.0
         self.y2 = 0.0
 
-    def _build_flux(self, i_a, i_b, pa, pb, y1, phi_ref):
-        """Flux-build-up law (not in the paper): DC magnetising current along the flux."""
-        if y1 > 1e-12:
-            r = 1.0 / math.sqrt(y1)
-            ca, sa = pa * r, pb * r
-        else:
-            ca, sa = 1.0, 0.0
-        m = self.motor
-        i_ref = max(phi_ref, _BUILDUP_FLUX_FACTOR * self.params.phi_min) / m.Lm
-        i_d = ca * i_a + sa * i_b
-        i_q = ca * i_b - sa * i_a
-        u_d = m.Rs * i_ref + self._Kb * (i_ref - i_d)
-        u_q = -self._Kb * i_q
-        return ca * u_d - sa * u_q, sa * u_d + ca * u_q
-
     def step(self, x, ref):
         """One control period: paper eq. 28 with v from eq. 29-30 + integral, limit, ZOH shift."""
-        i_a, i_b, pa, pb, w = x[0], x[1], x[2], x[3], x[4]
-        w_ref, dw_ref, ddw_ref, phr, dphr, ddphr = ref
-        y1 = pa * pa + pb * pb
-        self.y1 = y1
-        self.y2 = w
-        if self.buildup:
-            if y1 >= self._y1_on:
-                self.buildup = False
-        elif y1 < self._y1_off:
-            self.buildup = True
-        if self.buildup:
-            ua, ub = self._build_flux(i_a, i_b, pa, pb, y1, phr)
-            ua, ub, self.saturated = limit_voltage(ua, ub, self.Vmax)
-            return ua, ub
-
-        # eq. 28-30 + integral action, ZOH rotation, limit: compiled (iolc_kernel.iolc_law)
+        # build-up law or eq. 28-30 + integral action, ZOH rotation, limit: compiled
+        # (iolc_kernel.iolc_step)
         o = self._out
-        K.iolc_law(i_a, i_b, pa, pb, w, w_ref, dw_ref, ddw_ref, phr, dphr, ddphr, y1,
-                   self._kc, self._st, o)
-        ua, ub, sat = o.tolist()
-        self.saturated = sat != 0.0
+        K.iolc_step(x[0], x[1], x[2], x[3], x[4], *ref, self._kc, self._st, o)
+        ua, ub, _ = o.tolist()
         return ua, ub

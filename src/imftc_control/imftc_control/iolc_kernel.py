@@ -1,8 +1,8 @@
 """Compiled control law of the IOLC outside the flux build-up (paper eq. 19-30, corrected).
 
-Not in the paper (implementation). ``IOLC.step`` calls :func:`iolc_law` once the flux has
-built up (the build-up law, a few hundred samples at start, stays in Python), so the controller
-node and the monolithic simulator run one code path. Expressions and order are those of the
+Not in the paper (implementation). ``IOLC.step`` and the controller kernel call
+:func:`iolc_step` (the flux-build-up law with its hysteresis, then :func:`iolc_law`), so the
+controller node, the monolithic simulator and the fused loop run one code path. Expressions and order are those of the
 Python step it replaces (iolc.py); numba without fastmath, math.cos/sin/sqrt are the C
 library's as in CPython: bitwise equal (bags unchanged).
 
@@ -15,9 +15,12 @@ import math
 from imftc_common.jit import njit
 
 (C_A1, C_A2, C_A3, C_A4, C_A5, C_P, C_KJ, C_FJ, C_PHI_MIN, C_Y1_ON, C_K2P, C_K1P, C_K0P,
- C_K2W, C_K1W, C_K0W, C_INV1, C_INV2, C_HALF_TS, C_VMAX, C_TS, C_INTEGRAL) = range(22)
-CONST_LEN = 22
-S_ZPHI, S_ZW = range(2)          # st[]: integrator states
+ C_K2W, C_K1W, C_K0W, C_INV1, C_INV2, C_HALF_TS, C_VMAX, C_TS, C_INTEGRAL, C_Y1_OFF, C_RS, C_LM,
+ C_KB, C_I_FLOOR) = range(27)
+CONST_LEN = 27
+# st[]: integrator states, then the flags/outputs IOLC exposes (buildup, saturated: 0/1)
+S_ZPHI, S_ZW, S_BUILDUP, S_SAT, S_Y1, S_Y2 = range(6)
+STATE_LEN = 6
 O_UA, O_UB, O_SAT = range(3)     # out[]: voltage, saturated (0/1)
 
 
@@ -97,3 +100,40 @@ def iolc_law(i_a, i_b, pa, pb, w, w_ref, dw_ref, ddw_ref, phr, dphr, ddphr, y1, 
     out[O_UA] = ua
     out[O_UB] = ub
     out[O_SAT] = 1.0 if sat else 0.0
+
+
+@njit('void(f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8, f8[::1], f8[::1], f8[::1])', cache=True)
+def iolc_step(i_a, i_b, pa, pb, w, w_ref, dw_ref, ddw_ref, phr, dphr, ddphr, c, st, out):
+    """IOLC.step: the flux-build-up law while |phi_r| < phi_min (hysteresis: back only below
+    phi_min/2), else :func:`iolc_law`; out = (u_a, u_b, saturated)."""
+    y1 = pa * pa + pb * pb
+    st[S_Y1] = y1
+    st[S_Y2] = w
+    if st[S_BUILDUP] != 0.0:
+        if y1 >= c[C_Y1_ON]:
+            st[S_BUILDUP] = 0.0
+    elif y1 < c[C_Y1_OFF]:
+        st[S_BUILDUP] = 1.0
+    if st[S_BUILDUP] != 0.0:
+        # DC magnetising current along the flux (alpha axis while the flux is ~0)
+        if y1 > 1e-12:
+            r = 1.0 / math.sqrt(y1)
+            ca = pa * r
+            sa = pb * r
+        else:
+            ca = 1.0
+            sa = 0.0
+        floor = c[C_I_FLOOR]
+        i_ref = (floor if floor > phr else phr) / c[C_LM]      # max(phi_ref, floor) / Lm
+        i_d = ca * i_a + sa * i_b
+        i_q = ca * i_b - sa * i_a
+        Kb = c[C_KB]
+        u_d = c[C_RS] * i_ref + Kb * (i_ref - i_d)
+        u_q = -Kb * i_q
+        ua, ub, sat = limit_voltage(ca * u_d - sa * u_q, sa * u_d + ca * u_q, c[C_VMAX])
+        out[O_UA] = ua
+        out[O_UB] = ub
+        out[O_SAT] = 1.0 if sat else 0.0
+    else:
+        iolc_law(i_a, i_b, pa, pb, w, w_ref, dw_ref, ddw_ref, phr, dphr, ddphr, y1, c, st, out)
+    st[S_SAT] = out[O_SAT]

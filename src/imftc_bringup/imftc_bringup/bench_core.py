@@ -1,21 +1,25 @@
 """Throughput of the numerical core: closed-loop steps per second of the monolithic simulator.
 
-Not in the paper (performance check of docs/CONVENTIONS.md: the whole closed loop >= 20k
-steps/s). Three loops on the paper scenario, without recording (``simulate(sink=None)``):
+Not in the paper (issue 9 item 5: EKF loop >= 100,000 and LO loop >= 150,000 steps/s). Three
+loops on the paper scenario, without recording (``sim.run(sink=None)``):
 
     plant alone: the plant stage (eq. 1-5, RK4) driven by a 311 V / 50 Hz voltage, no load
-    lo loop:     imftc_bringup.sim.simulate(scn, 'lo', ftc on)  (plant, EV, injector, LO, IOLC+FTC)
-    ekf loop:    imftc_bringup.sim.simulate(scn, 'ekf', ftc on)
+    lo loop:     the closed loop with the LO, FTC on (plant, EV, injector, LO, IOLC+FTC)
+    ekf loop:    the same with the EKF
 
 Each loop runs ``--seconds`` of simulated time (default 2.5 s = 12 500 steps at Ts = 200 us),
-best of ``--repeat`` (default 3). The constant set-up cost (stage construction, e.g. the FTC's
-steady-state Kalman gain) is measured with a 1-step run and subtracted, so N steps/s is the
-per-step rate of the loop. ``--profile`` adds a cProfile of one EKF loop (top functions by own
-time) on stderr. ``--cpu`` times with this process's CPU time instead of the wall clock: on a
-machine shared with other jobs the wall clock measures the scheduler as much as the loop (the
-loops are single-threaded, so CPU time is their cost on one core).
+best of ``--repeat`` (default 3). Only the loop is timed: the stages are built before the clock
+starts (their constant set-up, e.g. the FTC's steady-state Kalman gain, is not a per-step
+cost), and one 1-step run before the first timing compiles or loads the kernels and the fused
+loop (its time is printed on stderr: "warm-up"). ``--loop stages`` times the Python stage loop
+(what the nodes do per message) instead of the compiled loop (fused.py). ``--profile`` adds a
+cProfile of one EKF loop (top functions by own time) on stderr. ``--cpu`` times with this
+process's CPU time instead of the wall clock: on a machine shared with other jobs the wall
+clock measures the scheduler as much as the loop (the loops are single-threaded, so CPU time
+is their cost on one core).
 
     scripts/bench_core.sh [--scenario FILE] [--seconds S] [--repeat R] [--cpu] [--profile]
+                          [--loop auto|fused|stages]
 """
 from __future__ import annotations
 
@@ -42,35 +46,40 @@ def _plant_loop(scn, n_steps: int) -> None:
 def _timed(fn, repeat: int, clock=time.perf_counter) -> float:
     best = math.inf
     for _ in range(repeat):
-        t0 = clock()
-        fn()
-        best = min(best, clock() - t0)
+        best = min(best, fn(clock))
     return best
 
 
-def rate(fn_steps, n_steps: int, repeat: int, clock=time.perf_counter) -> float:
-    """Steps per second of fn_steps(n) with the fixed cost of fn_steps(0) removed."""
-    setup = _timed(lambda: fn_steps(0), repeat, clock)
-    total = _timed(lambda: fn_steps(n_steps), repeat, clock)
-    return n_steps / max(total - setup, 1e-9)
+def _plant_timed(scn, n_steps: int, clock) -> float:
+    t0 = clock()
+    _plant_loop(scn, n_steps)
+    return clock() - t0
 
 
-def loops(scn):
-    from imftc_bringup.sim import simulate
+def _loop_timed(scn, observer: str, n_steps: int, clock, loop: str) -> float:
+    from imftc_bringup.sim import build_stages, run
+    stages = build_stages(scn, observer, True)
+    t0 = clock()
+    run(scn, stages, n_steps, loop=loop)
+    return clock() - t0
+
+
+def loops(scn, loop: str = 'auto'):
+    """(name, timed(n, clock) -> seconds of n steps) per loop."""
     return (
-        ('plant alone', lambda n: _plant_loop(scn, n)),
-        ('lo loop', lambda n: simulate(scn, 'lo', True, sink=None, n_steps=n)),
-        ('ekf loop', lambda n: simulate(scn, 'ekf', True, sink=None, n_steps=n)),
+        ('plant alone', lambda n, clock: _plant_timed(scn, n, clock)),
+        ('lo loop', lambda n, clock: _loop_timed(scn, 'lo', n, clock, loop)),
+        ('ekf loop', lambda n, clock: _loop_timed(scn, 'ekf', n, clock, loop)),
     )
 
 
-def profile(scn, n_steps: int, top: int = 25) -> None:
+def profile(scn, n_steps: int, top: int = 25, loop: str = 'auto') -> None:
     import cProfile
     import pstats
     from imftc_bringup.sim import simulate
     pr = cProfile.Profile()
     pr.enable()
-    simulate(scn, 'ekf', True, sink=None, n_steps=n_steps)
+    simulate(scn, 'ekf', True, sink=None, n_steps=n_steps, loop=loop)
     pr.disable()
     st = pstats.Stats(pr, stream=sys.stderr)
     st.sort_stats('tottime').print_stats(top)
@@ -84,6 +93,8 @@ def main(argv=None) -> int:
     ap.add_argument('--cpu', action='store_true',
                     help='time with the process CPU time (loaded machine) instead of wall time')
     ap.add_argument('--profile', action='store_true', help='cProfile one EKF loop (stderr)')
+    ap.add_argument('--loop', choices=('auto', 'fused', 'stages'), default='auto',
+                    help='the compiled loop (fused, auto) or the Python stage loop (stages)')
     a = ap.parse_args(argv)
     from imftc_bringup.scenario import ScenarioError, load
     path = a.scenario
@@ -101,10 +112,14 @@ def main(argv=None) -> int:
         return 2
     n = max(1, int(round(min(a.seconds, scn.run.duration) / scn.run.Ts)))
     clock = time.process_time if a.cpu else time.perf_counter
-    for name, fn in loops(scn):
-        print(f'{name}: {rate(fn, n, a.repeat, clock):.0f} steps/s', flush=True)
+    for name, fn in loops(scn, a.loop):
+        warm = fn(1, time.perf_counter)
+        print(f'bench_core: {name}: warm-up (compile or cache load) {warm:.2f} s',
+              file=sys.stderr, flush=True)
+        best = _timed(lambda clock: fn(n, clock), a.repeat, clock)
+        print(f'{name}: {n / max(best, 1e-9):.0f} steps/s', flush=True)
     if a.profile:
-        profile(scn, n)
+        profile(scn, n, loop=a.loop)
     return 0
 
 

@@ -19,9 +19,13 @@ The loop runs in chunks of ``CHUNK`` steps; with recording, the values of a chun
 one array per topic (memory bounded by the chunk, not by the run), handed to the caller as rows
 of Python floats, which the contract's codec packs into the same bytes as the stage loop's.
 
-The loop is compiled per combination of kernels (they are arguments), when first called in a
-process: functions passed as arguments are not cacheable by numba, and a cached caller would
-not notice a change of a kernel in another file. The kernels themselves come from the cache.
+The loop calls the kernels as module globals, so it is compiled once (on first use, for the
+one type signature of its arguments) and cached on disk like the kernels. numba does not notice
+that a callee in another file changed; scripts/setup.sh empties the cache when any kernel
+source (this file included) changes. The observer is the one stage with several kernels: the
+loop branches on which one runs, and the other branch gets placeholder arrays of the right
+types, never read (``_placeholder_args``). A further observer needs its branch here; until then
+it runs the Python stage loop.
 """
 from __future__ import annotations
 
@@ -29,6 +33,11 @@ import numpy as np
 
 from imftc_common import contract as C
 from imftc_common.jit import njit
+from imftc_control.controller_kernel import controller_step
+from imftc_ev.ev_kernel import ev_step
+from imftc_observers.stage_kernel import ekf_stage_step, lo_stage_step
+from imftc_plant.faults_kernel import inject_step
+from imftc_plant.motor_kernel import plant_advance, plant_state
 
 CHUNK = 4096
 
@@ -40,12 +49,16 @@ _ROWS = (C.MOTOR_STATE, C.LOAD_TORQUE, C.EV_STATE, C.REFERENCE, C.CURRENT_MEASUR
          C.FAULT_TRUTH, C.ESTIMATE, C.VOLTAGE, C.FTC)
 
 
-@njit
-def _loop(k0, k_end, N, resume, base, stride,
-          plant_state, plant_advance, pargs, ev_step, eargs, inj_step, iargs,
-          obs_step, oargs, ctl_step, cargs,
-          state, load, ev, ref, meas, truth, est, volt, ftc, volt_prev, ftc_prev):
+# the observer kernels the loop has a branch for, by the branch's number
+OBSERVER_KERNELS = (lo_stage_step, ekf_stage_step)
+_OBSERVER_NAMES = ('lo', 'ekf')
+
+
+@njit(cache=True)
+def _loop(k0, k_end, N, resume, base, stride, pargs, eargs, iargs, obs, lo_args, ekf_args,
+          cargs, state, load, ev, ref, meas, truth, est, volt, ftc, volt_prev, ftc_prev):
     """Steps k0..k_end-1 (sim.simulate's order); values of step k in row (k - base) * stride.
+    obs: the observer's branch (OBSERVER_KERNELS index).
 
     Returns (next k, resume stage, event code): code 0 when k_end was reached."""
     for k in range(k0, k_end):
@@ -54,11 +67,14 @@ def _loop(k0, k_end, N, resume, base, stride,
             plant_state(state[r], *pargs)
             ev_step(k, state[r], load[r], ev[r], ref[r], *eargs)
         if resume <= FROM_INJECTOR:
-            code = inj_step(k, state[r], meas[r], truth[r], *iargs)
+            code = inject_step(k, state[r], meas[r], truth[r], *iargs)
             if code != 0:
                 return k, FROM_INJECTOR, code
-            obs_step(meas[r], volt_prev, ftc_prev, est[r], *oargs)
-        code = ctl_step(est[r], meas[r], ref[r], volt[r], ftc[r], *cargs)
+            if obs == 0:
+                lo_stage_step(meas[r], volt_prev, ftc_prev, est[r], *lo_args)
+            else:
+                ekf_stage_step(meas[r], volt_prev, ftc_prev, est[r], *ekf_args)
+        code = controller_step(est[r], meas[r], ref[r], volt[r], ftc[r], *cargs)
         if code != 0:
             return k, FROM_CONTROLLER, code
         resume = FROM_START
@@ -69,20 +85,37 @@ def _loop(k0, k_end, N, resume, base, stride,
     return k_end, FROM_START, 0
 
 
+_PLACEHOLDERS = {}
+
+
+def _placeholder_args(scn, name: str):
+    """jit_args of an observer stage the run does not use: the loop's other branch needs
+    arrays of the right types (never read). Built once per process from the run's scenario."""
+    if name not in _PLACEHOLDERS:
+        from imftc_observers.stages import ObserverStage
+        _PLACEHOLDERS[name] = ObserverStage(scn, name).jit_args
+    return _PLACEHOLDERS[name]
+
+
 def available(stages) -> bool:
-    """True when every stage of the run has a kernel (else sim.py runs the Python stage loop)."""
+    """True when every stage of the run computes its step with the kernel this loop calls
+    (else sim.py runs the Python stage loop)."""
     plant, evs, inj, obs, ctl = stages
-    return all(getattr(s, a, None) is not None for s, a in (
-        (plant, 'jit_state'), (plant, 'jit_advance'), (evs, 'jit_step'), (inj, 'jit_step'),
-        (obs, 'jit_step'), (ctl, 'jit_step')))
+    return (getattr(plant, 'jit_state', None) is plant_state
+            and getattr(plant, 'jit_advance', None) is plant_advance
+            and getattr(evs, 'jit_step', None) is ev_step
+            and getattr(inj, 'jit_step', None) is inject_step
+            and getattr(obs, 'jit_step', None) in OBSERVER_KERNELS
+            and getattr(ctl, 'jit_step', None) is controller_step)
 
 
-def run(stages, N: int, rows=None, chunk: int = None, progress=None):
-    """Run steps 0..N of the closed loop through the stages' kernels.
+def run(stages, N: int, rows=None, chunk: int = None, progress=None, scn=None):
+    """Run steps 0..N of the closed loop through the stages' kernels (``available`` must hold).
 
     rows(k0, arrays): called after each chunk with k0 and the chunk's value arrays (topic ->
     (n, fields) float64, contract order; the same objects are reused for the next chunk); None:
     nothing is kept (one row per topic, overwritten every step). progress(k): after each chunk.
+    scn: the run's scenario (for the placeholder arrays of the observer branch not taken).
     """
     plant, evs, inj, obs, ctl = stages
     chunk = CHUNK if chunk is None else chunk
@@ -93,16 +126,17 @@ def run(stages, N: int, rows=None, chunk: int = None, progress=None):
     volt_prev = np.zeros(len(C.VOLTAGE.fields))
     ftc_prev = np.zeros(len(C.FTC.fields))
     a = [arr[t.name] for t in _ROWS]
+    branch = OBSERVER_KERNELS.index(obs.jit_step)
+    o_args = [obs.jit_args if b == branch else _placeholder_args(scn, name)
+              for b, name in enumerate(_OBSERVER_NAMES)]
     k = 0
     while k <= N:
         base = k
         k_end = min(N + 1, k + chunk)
         resume = FROM_START
         while True:
-            k, resume, code = _loop(k, k_end, N, resume, base, stride,
-                                    plant.jit_state, plant.jit_advance, plant.jit_args,
-                                    evs.jit_step, evs.jit_args, inj.jit_step, inj.jit_args,
-                                    obs.jit_step, obs.jit_args, ctl.jit_step, ctl.jit_args,
+            k, resume, code = _loop(k, k_end, N, resume, base, stride, plant.jit_args,
+                                    evs.jit_args, inj.jit_args, branch, *o_args, ctl.jit_args,
                                     *a, volt_prev, ftc_prev)
             if code == 0:
                 break

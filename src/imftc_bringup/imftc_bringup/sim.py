@@ -62,16 +62,23 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
     stage has a kernel. The values are bitwise the same (tests/unit/test_fused.py).
     Returns the number of steps run (N+1 samples, k = 0..N).
     """
+    return run(scn, build_stages(scn, observer, ftc_enabled), n_steps, sink, tap, progress,
+               loop)
+
+
+def run(scn, stages, n_steps=None, sink=None, tap=None, progress=None, loop: str = 'auto'):
+    """simulate() on stages already built (build_stages): a benchmark times the loop alone."""
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {', '.join(LOOPS)}, not {loop!r}")
     from imftc_bringup import fused
-    stages = build_stages(scn, observer, ftc_enabled)
     N = scn.run.n_steps if n_steps is None else n_steps
     use_fused = loop == 'fused' or loop == 'auto' and fused.available(stages)
     if use_fused and not fused.available(stages):
-        raise ValueError(f'loop fused: a stage of this run has no kernel (observer {observer})')
-    run = _run_fused if use_fused else _run_stages
-    return run(stages, N, scn.run.Ts_ns, sink, tap, _Progress(progress, N))
+        raise ValueError(f'loop fused: a stage of this run has no kernel (observer '
+                         f'{stages[3].name})')
+    if use_fused:
+        return _run_fused(scn, stages, N, sink, tap, _Progress(progress, N))
+    return _run_stages(stages, N, scn.run.Ts_ns, sink, tap, _Progress(progress, N))
 
 
 def record(scn, observer: str = 'ekf', ftc_enabled: bool = True, loop: str = 'auto'):
@@ -92,7 +99,7 @@ def record(scn, observer: str = 'ekf', ftc_enabled: bool = True, loop: str = 'au
     stages = build_stages(scn, observer, ftc_enabled)
     from imftc_bringup import fused
     if loop == 'fused' or loop == 'auto' and fused.available(stages):
-        fused.run(stages, N, rows)
+        fused.run(stages, N, rows, scn=scn)
     else:
         _run_stages(stages, N, scn.run.Ts_ns, None, tap, _Progress(None, N))
     out['t'] = np.arange(N + 1, dtype=np.int64) * scn.run.Ts_ns / C.NS_PER_S
@@ -115,8 +122,9 @@ class _Progress:
                 self.fn(k, self.N, now - self.t0)
 
 
-def _run_fused(stages, N, Ts_ns, sink, tap, progress):
+def _run_fused(scn, stages, N, sink, tap, progress):
     from imftc_bringup import fused
+    Ts_ns = scn.run.Ts_ns
     enc = Encoders(stages[3].name) if sink is not None else None
     rows = None
     if enc is not None or tap is not None:
@@ -131,7 +139,7 @@ def _run_fused(stages, N, Ts_ns, sink, tap, progress):
                     sink(k, enc.encode_step(k * Ts_ns, values))
                 if tap is not None:
                     tap(k, values)
-    return fused.run(stages, N, rows, progress=progress)
+    return fused.run(stages, N, rows, progress=progress, scn=scn)
 
 
 def _run_stages(stages, N, Ts_ns, sink, tap, progress):

@@ -110,17 +110,24 @@ def select_resistances(t, pc, pix):
     pix[PI_SEL] = 1 if pc[PC_START] <= t < pc[PC_END] else 0
 
 
-@njit('void(f8[::1], f8[::1], f8[::1], i8[::1], f8[:, ::1], f8[::1], f8[::1], i8[::1])',
-      cache=True)
-def plant_state(state_out, x, pc, pix, cv, kb, df, di):
-    """``PlantStage.jit_state``: /motor/state values at t_k (the state, the torque
-    k_T (phi_ra i_sb - phi_rb i_sa) of motor.torque_e, Rs and Rr over [t_k, t_k+1))."""
+@njit('void(f8[::1], f8[::1], f8[::1], i8[::1], f8[:, ::1])', cache=True)
+def motor_state(state_out, x, pc, pix, cv):
+    """/motor/state values at t_k: the state, the torque k_T (phi_ra i_sb - phi_rb i_sa) of
+    motor.torque_e, Rs and Rr over [t_k, t_k+1) (PlantStage.state_values calls it with the
+    arrays it reads: numba's dispatch costs ~50 ns per array argument)."""
     sel = pix[PI_SEL]
     for j in range(6):
         state_out[pix[PI_STATE + j]] = x[j]
     state_out[pix[PI_STATE + 6]] = cv[sel, C_KT] * (x[2] * x[1] - x[3] * x[0])
     state_out[pix[PI_STATE + 7]] = pc[PC_RS + sel]
     state_out[pix[PI_STATE + 8]] = pc[PC_RR + sel]
+
+
+@njit('void(f8[::1], f8[::1], f8[::1], i8[::1], f8[:, ::1], f8[::1], f8[::1], i8[::1])',
+      cache=True)
+def plant_state(state_out, x, pc, pix, cv, kb, df, di):
+    """``PlantStage.jit_state``: :func:`motor_state` with the stage's jit_args."""
+    motor_state(state_out, x, pc, pix, cv)
 
 
 @njit('void(i8, f8, f8, f8, f8[::1], f8[::1], i8[::1], f8[:, ::1], f8[::1], f8[::1], i8[::1])',

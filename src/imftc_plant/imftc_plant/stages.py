@@ -51,6 +51,7 @@ class PlantStage:
         self.jit_state = MK.plant_state
         self.jit_advance = MK.plant_advance
         self._out = np.zeros(len(C.MOTOR_STATE.fields))
+        self._state_args = self.jit_args[:4]      # what motor_state reads: x, pc, pix, cv
         self._set_factors(0.0)
 
     def _set_factors(self, t: float) -> None:
@@ -58,7 +59,7 @@ class PlantStage:
 
     def state_values(self):
         """/motor/state values at t_k (contract.MOTOR_STATE.fields order)."""
-        MK.plant_state(self._out, *self.jit_args)
+        MK.motor_state(self._out, *self._state_args)
         return tuple(self._out.tolist())
 
     def advance(self, k: int, u_a: float, u_b: float, T_L: float) -> None:

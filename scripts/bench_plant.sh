@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Per-step cost of the plant and fault-injector stages (Python API, bare kernels, kernels in a
 # compiled loop), on the inputs of a recorded run:
-#   scripts/bench_plant.sh [--scenario FILE] [--steps N] [--from-k K] [--repeat R]
+#   scripts/bench_plant.sh [--scenario FILE] [--steps N] [--from-k K] [--repeat R] [--cpu]
 # One line per figure: '<what>: best X us/step, median Y (runs ...)'. Details:
 # imftc_bringup/bench_plant.py.
 set -uo pipefail

@@ -1,4 +1,4 @@
-"""The plant and fault-injector stage kernels (imftc_plant.motor_kernel, faults_kernel).
+"""The plant and fault-injector stage kernels (imftc_plant.motor_kernel).
 
 What the fused closed loop relies on (docs/performance.md): the bare kernels (`jit_state`,
 `jit_advance`, `jit_step` + `event`) on the stage's arrays and on topic value arrays give,
@@ -19,7 +19,7 @@ import pytest
 from imftc_bringup.scenario import load
 from imftc_common import contract as C
 from imftc_plant import faults
-from imftc_plant import faults_kernel as FK
+from imftc_plant import motor_kernel as MK
 from imftc_plant.faults import (DropoutFault, DynamicsFault, GainFault, HarmonicComponent,
                                 HarmonicFault, NoiseFault, OffsetFault, SensorFaultInjector,
                                 StuckFault, dynamics_fault)
@@ -156,8 +156,8 @@ def test_injector_jit_step_equals_step_with_any_noise_block(monkeypatch):
             jit.event(code)
             code = jit.jit_step(k, state, meas, truth, *jit.jit_args)
         assert _bits(want[0]) == _bits(meas) and _bits(want[1]) == _bits(truth), k
-        kinds.add(FK.plan_field(py.jit_args[1], FK.PL_KIND))
-    assert kinds == {FK.KIND_NONE, FK.KIND_AB, FK.KIND_PHASE}
+        kinds.add(MK.plan_field(py.jit_args[1], MK.PL_KIND))
+    assert kinds == {MK.KIND_NONE, MK.KIND_AB, MK.KIND_PHASE}
     # <= 3 draws per sample, < 12,000 in all: a single refill with the default block
     assert events['py'] == 1 and events['jit'] > 1000
 
@@ -189,8 +189,8 @@ def test_clarke_kernels_bitwise_equal_motor_transforms():
     samples = [tuple(v) for v in rng.normal(0.0, 7.0, (2000, 3))]
     samples += [(-0.0, 0.0, -0.0), (1e-300, -1e-300, 5e-324), (math.inf, 1.0, 2.0)]
     for a, b, c in samples:
-        assert _bits(FK._clarke(a, b, c)) == _bits(clarke(a, b, c))
-        assert _bits(FK._inverse_clarke(a, b)) == _bits(inverse_clarke(a, b))
+        assert _bits(MK._clarke(a, b, c)) == _bits(clarke(a, b, c))
+        assert _bits(MK._inverse_clarke(a, b)) == _bits(inverse_clarke(a, b))
 
 
 def test_nan_time_is_an_error_not_a_measurement():

@@ -12,12 +12,14 @@ into fresh stages, so every figure is the cost of a real trajectory:
     ... in a compiled loop            the kernels called from an njit loop, as the fused
                                       closed loop calls them (the figure that counts there)
 
-Each figure is microseconds per step, best and median of ``--repeat`` runs. The replayed plant
+Each figure is microseconds per step, best and median of ``--repeat`` runs; ``--cpu`` times
+with this process's CPU time instead of the wall clock (on a shared machine the wall clock
+measures the scheduler as much as the code). The replayed plant
 is checked against the recorded state (bitwise) at the end of each run. With code that has no
 stage kernels (``jit_advance`` missing) only the Python API lines are printed, so the same
 script measures before and after.
 
-    scripts/bench_plant.sh [--scenario FILE] [--steps N] [--from-k K] [--repeat R]
+    scripts/bench_plant.sh [--scenario FILE] [--steps N] [--from-k K] [--repeat R] [--cpu]
 """
 from __future__ import annotations
 
@@ -44,7 +46,7 @@ def _record(scn, n):
     return [rec[k] for k in range(n + 1)]
 
 
-def benches(scn, n, k0):
+def benches(scn, n, k0, clock=time.perf_counter):
     """(name, fn) pairs; fn() runs once and returns seconds per step."""
     from imftc_common import contract as C
     from imftc_plant.stages import InjectorStage, PlantStage
@@ -59,12 +61,12 @@ def benches(scn, n, k0):
 
     def plant_py():
         p = PlantStage(scn)
-        t0 = time.perf_counter()
+        t0 = clock()
         for k in range(n):
             p.state_values()
             u_a, u_b, T_L = inputs[k]
             p.advance(k, u_a, u_b, T_L)
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         assert p.state_values() == states[n], 'replayed plant left the recorded trajectory'
         return dt / n
 
@@ -76,10 +78,10 @@ def benches(scn, n, k0):
 
     def inj_py():
         s = warm_injector()
-        t0 = time.perf_counter()
+        t0 = clock()
         for k in range(k0, n + 1):
             s.step(k, states[k])
-        return (time.perf_counter() - t0) / (n + 1 - k0)
+        return (clock() - t0) / (n + 1 - k0)
 
     out = [('PlantStage.state_values+advance', plant_py), ('InjectorStage.step', inj_py)]
     if not hasattr(PlantStage, 'jit_state') and not hasattr(PlantStage(scn), 'jit_state'):
@@ -89,11 +91,11 @@ def benches(scn, n, k0):
         p = PlantStage(scn)
         js, ja, args = p.jit_state, p.jit_advance, p.jit_args
         x = np.empty(n_state)
-        t0 = time.perf_counter()
+        t0 = clock()
         for k in range(n):
             js(x, *args)
             ja(k, V[k], L[k], *args)
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         js(x, *args)
         assert tuple(x.tolist()) == states[n], 'replayed plant left the recorded trajectory'
         return dt / n
@@ -103,13 +105,13 @@ def benches(scn, n, k0):
         f, args, ev = s.jit_step, s.jit_args, s.event
         m = np.empty(len(C.CURRENT_MEASURED.fields))
         tr = np.empty(len(C.FAULT_TRUTH.fields))
-        t0 = time.perf_counter()
+        t0 = clock()
         for k in range(k0, n + 1):
             code = f(k, S[k], m, tr, *args)
             while code:
                 ev(code)
                 code = f(k, S[k], m, tr, *args)
-        return (time.perf_counter() - t0) / (n + 1 - k0)
+        return (clock() - t0) / (n + 1 - k0)
 
     plant_loop, inj_loop = _compiled_loops(PlantStage(scn), InjectorStage(scn))
 
@@ -117,9 +119,9 @@ def benches(scn, n, k0):
         p = PlantStage(scn)
         x = np.empty(n_state)
         plant_loop(1, V, L, x, *PlantStage(scn).jit_args)      # compiled before timing
-        t0 = time.perf_counter()
+        t0 = clock()
         plant_loop(n, V, L, x, *p.jit_args)
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         p.jit_state(x, *p.jit_args)
         assert tuple(x.tolist()) == states[n], 'replayed plant left the recorded trajectory'
         return dt / n
@@ -129,13 +131,13 @@ def benches(scn, n, k0):
         tr = np.empty(len(C.FAULT_TRUTH.fields))
         inj_loop(0, 1, S, m, tr, *InjectorStage(scn).jit_args)  # compiled before timing
         s = warm_injector()
-        t0 = time.perf_counter()
+        t0 = clock()
         k = k0
         while k < n + 1:
             k, code = inj_loop(k, n + 1, S, m, tr, *s.jit_args)
             if code:
                 s.event(code)
-        return (time.perf_counter() - t0) / (n + 1 - k0)
+        return (clock() - t0) / (n + 1 - k0)
 
     return out + [('plant jit_state+jit_advance (bare, from Python)', plant_jit),
                   ('injector jit_step (bare, from Python)', inj_jit),
@@ -173,6 +175,7 @@ def main(argv=None) -> int:
     ap.add_argument('--from-k', type=int, default=15000,
                     help='the injector is timed from this step on (default: after the fault)')
     ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--cpu', action='store_true', help='time with the process CPU time')
     a = ap.parse_args(argv)
     from imftc_bringup.scenario import ScenarioError, load
     path = a.scenario or os.path.join(os.environ.get('IMFTC_ROOT', '.'), DEFAULT_SCENARIO)
@@ -186,7 +189,8 @@ def main(argv=None) -> int:
         print('bench_plant: need 1 <= --steps, 0 <= --from-k < steps, --repeat >= 1',
               file=sys.stderr)
         return 2
-    for name, fn in benches(scn, n, a.from_k):
+    clock = time.process_time if a.cpu else time.perf_counter
+    for name, fn in benches(scn, n, a.from_k, clock):
         ts = [fn() * 1e6 for _ in range(a.repeat)]
         print(f'{name}: best {min(ts):.3f} us/step, median {statistics.median(ts):.3f} '
               f'(runs {" ".join(f"{t:.3f}" for t in ts)})', flush=True)

@@ -44,10 +44,10 @@ Fast paths: with no active fault the inputs are returned unchanged (bitwise); wi
 ``'alpha_beta'`` harmonics active the result is ``(i_alpha + F_hs1, i_beta + F_hs2)`` computed
 directly (identical to the general chain up to ~1 ulp rounding of the Clarke round trip).
 
-The chain runs compiled (:mod:`.faults_kernel`, numba): what the faults active on an interval
+The chain runs compiled (:mod:`.motor_kernel`, numba): what the faults active on an interval
 between fault boundaries do is compiled once into a plan (``_Plan``), where gains and offsets
 are the per-phase coefficients of steps 1-2 and every other fault type adds operations, one
-kernel branch per operation code (``faults_kernel.OP_*``), run in chain order.
+kernel branch per operation code (``motor_kernel.OP_*``), run in chain order.
 
 A fault is active for ``start <= t < end`` (``end`` may be ``math.inf``). Frequencies are the
 total pulsation frequency in Hz (the paper's ``omega_i = 2 pi (f_i + f_a)``, eq. 9, i.e. the
@@ -64,7 +64,7 @@ from typing import ClassVar, Optional, Sequence, Tuple
 import numpy as np
 
 from imftc_common.checks import finite_number
-from . import faults_kernel as K
+from . import motor_kernel as K
 
 TWO_PI = 2.0 * math.pi
 
@@ -140,7 +140,7 @@ class _PlanBuilder:
         self.stuck_ids = set()             # stuck faults frozen at their first active output
 
     def op(self, code: int, j: int, i: int, *params: float) -> None:
-        """A chain operation (faults_kernel.OP_*) of fault i on phase j."""
+        """A chain operation (motor_kernel.OP_*) of fault i on phase j."""
         self.phase = True
         self.ops.append((code, j, i) + params + (0.0,) * (3 - len(params)))
 
@@ -404,7 +404,7 @@ class SensorFaultInjector:
     """Corrupts the measured stator current (paper eq. 6-7 plus per-phase sensor faults).
 
     ``measure(t, i_alpha, i_beta)`` runs the chain of the module docstring, compiled
-    (:func:`.faults_kernel.sensor_measure`; ``jit_args`` are its arrays, also the injector
+    (:func:`.motor_kernel.sensor_measure`; ``jit_args`` are its arrays, also the injector
     stage's). Deterministic: the noise comes from ``numpy.random.default_rng(seed)`` owned
     here, one value per active noise fault per call (list order), drawn in blocks
     (``event``); the same sequence of calls gives bitwise-identical outputs. ``reset()``
@@ -444,7 +444,7 @@ class SensorFaultInjector:
         K.reset_sensor(*self.jit_args[:2])
 
     def event(self, code: int) -> None:
-        """What the kernel asked for (faults_kernel.EV_*) before it can compute the sample:
+        """What the kernel asked for (motor_kernel.EV_*) before it can compute the sample:
         more noise (the block refilled in place, unused values first), or a NaN time."""
         if code == K.EV_NOISE:
             _, si, buf = self.jit_args
@@ -529,7 +529,7 @@ class DynamicsFaultSource:
 
     ``source(t)`` returns ``(f_s1, f_s2)``; (0.0, 0.0) when no fault is active. Same result as
     :func:`dynamics_fault` (same summation order), compiled
-    (:func:`.faults_kernel.dynamics_value` on ``jit_args``, also called by the plant's and
+    (:func:`.motor_kernel.dynamics_value` on ``jit_args``, also called by the plant's and
     the injector's kernels).
     """
 

@@ -4,8 +4,8 @@ A *stage* is exactly what one node computes for sample k, written once: the node
 topics, the monolithic simulator calls it in a loop. Same code, same inputs, same order: the
 graph and the simulator give bitwise-equal results.
 
-Both stages run compiled kernels (motor_kernel.py, faults_kernel.py) on arrays created here
-once (``jit_args``); the fused closed loop calls the same kernels through ``jit_state`` /
+Both stages run compiled kernels (motor_kernel.py) on arrays created here once
+(``jit_args``); the fused closed loop calls the same kernels through ``jit_state`` /
 ``jit_advance`` (plant) and ``jit_step`` / ``event`` (injector) on topic value arrays in the
 contract's field order (docs/performance.md).
 """
@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 
 from imftc_common import contract as C
-from imftc_plant import faults_kernel as FK
 from imftc_plant import motor_kernel as MK
 from imftc_plant.faults import DynamicsFaultSource, SensorFaultInjector
 from imftc_plant.motor import N_STATE, check_model
@@ -74,22 +73,22 @@ class InjectorStage:
         self.Ts = scn.run.Ts
         self.inj = SensorFaultInjector(scn.sensor_faults, seed=scn.run.seed)
         self.f_s = DynamicsFaultSource(scn.dynamics_faults)
-        self.jit_args = (*self.inj.jit_args, *self.f_s.jit_args, FK.injector_positions(C),
+        self.jit_args = (*self.inj.jit_args, *self.f_s.jit_args, MK.injector_positions(C),
                          np.array([self.Ts]))
-        self.jit_step = FK.inject_step
+        self.jit_step = MK.inject_step
         self._meas = np.zeros(len(C.CURRENT_MEASURED.fields))
         self._truth = np.zeros(len(C.FAULT_TRUTH.fields))
 
     def event(self, code: int) -> None:
-        """A kernel event of sample k (faults_kernel.EV_*: a noise refill, a NaN time)."""
+        """A kernel event of sample k (motor_kernel.EV_*: a noise refill, a NaN time)."""
         self.inj.event(code)
 
     def step(self, k: int, state):
         """From /motor/state(k): (/motor/current_measured values, /fault/truth values)."""
         meas, truth, a = self._meas, self._truth, self.jit_args
         i_a, i_b = state[_I_A], state[_I_B]
-        code = FK.inject(k, i_a, i_b, meas, truth, *a)
+        code = MK.inject(k, i_a, i_b, meas, truth, *a)
         while code:
             self.event(code)
-            code = FK.inject(k, i_a, i_b, meas, truth, *a)
+            code = MK.inject(k, i_a, i_b, meas, truth, *a)
         return tuple(meas.tolist()), tuple(truth.tolist())

@@ -375,8 +375,9 @@ def exosystem_state(components: Sequence[HarmonicComponent], t: float) -> np.nda
 # The noise comes in blocks of standard normals drawn from the injector's generator. A
 # Generator's stream does not depend on how it is cut into calls (standard_normal(n) gives the
 # n values of n scalar draws: ziggurat on 64-bit words, nothing carried between calls;
-# tests/unit/test_faults.py), so the block size changes no value, only how often the kernel
-# returns to Python for a refill (EV_NOISE): paper.yaml's 3 noisy phases draw 300,003 values.
+# tests/unit/test_plant_kernels.py), so the block size changes no value, only how often the
+# kernel returns to Python for a refill (EV_NOISE): paper.yaml's 3 noisy phases draw 300,003
+# values, 5 refills of 65,536 (293 of 1,024).
 _NOISE_BLOCK = 1 << 16
 _ZERO_ERR = (0.0, 0.0, 0.0, 0.0, 0.0)
 

@@ -36,8 +36,7 @@ from imftc_common.jit import njit
 from imftc_control.controller_kernel import controller_step
 from imftc_ev.ev_kernel import ev_step
 from imftc_observers.stage_kernel import ekf_stage_step, lo_stage_step
-from imftc_plant.faults_kernel import inject_step
-from imftc_plant.motor_kernel import plant_advance, plant_state
+from imftc_plant.motor_kernel import inject_step, plant_advance, plant_state
 
 CHUNK = 4096
 

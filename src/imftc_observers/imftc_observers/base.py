@@ -186,6 +186,27 @@ class KernelObserver(Observer):
     observer stage's kernel and this object see one state. Not in the paper."""
 
     _r: np.ndarray
+    _x: np.ndarray                  # the posterior estimate (view of the kernel state)
+    _out: np.ndarray                # the kernel's per-step outputs
+    _O_IPRED: Tuple[int, int]       # positions in _out of i_pred, innovation
+    _O_INNOV: Tuple[int, int]
+
+    @property
+    def x_hat(self) -> List[float]:
+        """Posterior [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega] (a new list)."""
+        return self._x.tolist()
+
+    @property
+    def i_pred(self) -> Tuple[float, float]:
+        """A-priori stator current at t_k."""
+        a, b = self._O_IPRED
+        return float(self._out[a]), float(self._out[b])
+
+    @property
+    def innovation(self) -> Tuple[float, float]:
+        """y_k - i_pred."""
+        a, b = self._O_INNOV
+        return float(self._out[a]), float(self._out[b])
 
     @property
     def hold_resistance(self) -> bool:

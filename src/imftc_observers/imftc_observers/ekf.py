@@ -207,13 +207,9 @@ class ExtendedKalmanFilter(KernelObserver):
                            self._out)
         self._set_state(check_state([0.0] * 5 if x0 is None else x0, 'observer.ekf'))
 
-    # -- the public attributes, read from the kernel's arrays (new objects on every read) ---
-    x_hat = property(lambda self: self._x.tolist(),
-                     doc='posterior [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]')
-    i_pred = property(lambda self: (float(self._out[K.O_I1R]), float(self._out[K.O_I1I])),
-                      doc='a-priori stator current at t_k')
-    innovation = property(lambda self: (float(self._out[K.O_NA]), float(self._out[K.O_NB])),
-                          doc='y_k - i_pred')
+    # -- the public attributes, read from the kernel's arrays (KernelObserver) -------------
+    _O_IPRED = (K.O_I1R, K.O_I1I)
+    _O_INNOV = (K.O_NA, K.O_NB)
     nis = property(lambda self: float(self._out[K.O_NIS]),
                    doc='normalised innovation squared nu^T S^-1 nu')
 

@@ -202,6 +202,7 @@ class LuenbergerObserver(KernelObserver):
         kc[K.C_KITS], kc[K.C_LP], kc[K.C_WMAX] = self._KiTs, self._lp, self._wmax
         self._kc = kc
         self._s = np.zeros(K.STATE_LEN)
+        self._x = self._s[:5]             # x_hat: i, phi, omega_hat (view)
         self._out = np.zeros(K.OUT_LEN)
         # resistance-factor adaptation (stage_kernel's r vector): a1, a4, a5 and both gains
         # are proportional to kappa
@@ -211,13 +212,9 @@ class LuenbergerObserver(KernelObserver):
         self.jit_arrays = (self._s, self._kc, self._r, self._out)
         self.reset([0.0] * 5 if x0 is None else x0)
 
-    # -- the public attributes, read from the kernel's arrays (new objects on every read) ---
-    x_hat = property(lambda self: self._s[:5].tolist(),
-                     doc='posterior [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega]')
-    i_pred = property(lambda self: (float(self._out[K.O_IPR]), float(self._out[K.O_IPI])),
-                      doc='a-priori stator current at t_k')
-    innovation = property(lambda self: (float(self._out[K.O_ER]), float(self._out[K.O_EI])),
-                          doc='y_k - i_pred')
+    # -- the public attributes, read from the kernel's arrays (KernelObserver) -------------
+    _O_IPRED = (K.O_IPR, K.O_IPI)
+    _O_INNOV = (K.O_ER, K.O_EI)
     eps = property(lambda self: float(self._out[K.O_EPS]),
                    doc='speed-adaptation error e_ia phi_b - e_ib phi_a (eq. 34, A.Wb)')
 

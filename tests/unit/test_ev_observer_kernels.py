@@ -168,3 +168,32 @@ def test_resistance_step_bitwise_equals_python():
         frozen += want == kap
         assert resistance_step(*args) == want
     assert 0 < frozen < 3000            # both branches (regenerating: frozen) were taken
+
+
+@pytest.mark.parametrize('name', ['lo', 'ekf'])
+def test_kernels_as_arguments_of_a_compiled_loop(paper, inputs, name):
+    """The fused loop's use (imftc_bringup/fused.py): the kernels passed as first-class
+    functions to one njit loop, with row views of 2-D arrays as the topic arrays, give bitwise
+    the values of the stages' step()."""
+    from numba import njit
+    from imftc_ev.stages import EVStage
+    from imftc_observers.stages import ObserverStage
+
+    @njit
+    def loop(ev_step, eargs, obs_step, oargs, S, M, V, F, load_, ev, ref, est):
+        for k in range(S.shape[0]):
+            ev_step(k, S[k], load_[k], ev[k], ref[k], *eargs)
+            obs_step(M[k], V[k], F[k], est[k], *oargs)
+
+    rows = inputs[:1000]
+    S, M, V, F = (np.array([r[j] for r in rows]) for j in range(4))
+    n = len(rows)
+    out = [np.zeros((n, len(t.fields))) for t in (C.LOAD_TORQUE, C.EV_STATE, C.REFERENCE,
+                                                   C.ESTIMATE)]
+    e1, o1 = EVStage(paper), ObserverStage(paper, name)
+    loop(e1.jit_step, e1.jit_args, o1.jit_step, o1.jit_args, S, M, V, F, *out)
+    e2, o2 = EVStage(paper), ObserverStage(paper, name)
+    for k, r in enumerate(rows):
+        got = e2.step(k, r[0]) + (o2.step(r[1], r[2], r[3]),)
+        assert got == tuple(tuple(a[k].tolist()) for a in out), k
+    assert o1.obs.x_hat == o2.obs.x_hat and o1.obs.r_factor == o2.obs.r_factor

@@ -193,8 +193,9 @@ class KernelObserver(Observer):
 
     @property
     def x_hat(self) -> List[float]:
-        """Posterior [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega] (a new list)."""
-        return self._x.tolist()
+        """Posterior [i_s_alpha, i_s_beta, phi_r_alpha, phi_r_beta, omega] (a new list; the
+        first five states, whatever else the kernel's state holds)."""
+        return self._x[:5].tolist()
 
     @property
     def i_pred(self) -> Tuple[float, float]:

@@ -13,7 +13,10 @@ the time per step is reported, best and median of ``--repeat`` runs:
 Stages: ``ev``, ``lo``, ``ekf`` (the observer stage with that observer), ``mras``.
 
     python -m imftc_bringup.bench_stages [--scenario FILE] [--steps N] [--repeat R]
-                                         [--stages ev,lo,ekf]
+                                         [--stages ev,lo,ekf] [--cpu]
+
+``--cpu`` times with this process's CPU time (on a machine shared with other jobs the wall
+clock measures the scheduler as much as the stage).
 """
 from __future__ import annotations
 
@@ -45,12 +48,16 @@ def record_inputs(scn, observer: str, n_steps: int):
     return rows
 
 
+CLOCK = [time.perf_counter]      # --cpu: time.process_time
+
+
 def _times(fn, repeat):
+    clock = CLOCK[0]
     out = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         n = fn()
-        out.append((time.perf_counter() - t0) / n)
+        out.append((clock() - t0) / n)
     return min(out), statistics.median(out)
 
 
@@ -110,12 +117,18 @@ def main(argv=None) -> int:
     ap.add_argument('--steps', type=int, default=20000, help='steps of recorded inputs')
     ap.add_argument('--repeat', type=int, default=3, help='best and median of R runs')
     ap.add_argument('--stages', default='ev,lo,ekf', help=f'comma list of {STAGES}')
+    ap.add_argument('--cpu', action='store_true',
+                    help='time with the process CPU time (loaded machine) instead of wall time')
     a = ap.parse_args(argv)
+    CLOCK[0] = time.process_time if a.cpu else time.perf_counter
     stages = [s for s in a.stages.split(',') if s]
     bad = [s for s in stages if s not in STAGES]
-    if bad or a.steps < 1 or a.repeat < 1:
-        print(f'bench_stages: bad --stages {bad} (expected {STAGES}) or --steps/--repeat < 1'
-              if bad else 'bench_stages: --steps and --repeat must be >= 1', file=sys.stderr)
+    if bad:
+        print(f'bench_stages: --stages: unknown {bad} (expected some of {STAGES})',
+              file=sys.stderr)
+        return 2
+    if a.steps < 1 or a.repeat < 1:
+        print('bench_stages: --steps and --repeat must be >= 1', file=sys.stderr)
         return 2
     from imftc_bringup.scenario import ScenarioError, load
     path = a.scenario or os.path.join(os.environ.get('IMFTC_ROOT', '.'), DEFAULT_SCENARIO)

@@ -47,14 +47,7 @@ class DriveController:
         not used: see FaultTolerance); y: raw measured current (alpha, beta, zero sequence);
         ref = (omega_ref, d_omega_ref, dd_omega_ref, phi_ref, d_phi_ref, dd_phi_ref).
         Compiled: controller_kernel.controller_step."""
-        e, m, r, v, f = self._io
-        e[:] = x_hat[:5]
-        m[:] = y
-        r[:] = ref
-        code = K.controller_step(e, m, r, v, f, *self._args)
-        while code:
-            self.event(code)
-            code = K.controller_step(e, m, r, v, f, *self._args)
+        v, _ = run_step(self._io, x_hat[:5], y, ref, self._args, self.event)
         u_a, u_b, _ = v.tolist()
         return u_a, u_b
 
@@ -67,6 +60,21 @@ class DriveController:
         detected, f_hat a/b, f_next a/b, d_next a/b, u_ad a/b, mode, phase (0 with FTC
         disabled), f1-f4_hz (ftc_kernel.ftc_values)."""
         return self.ftc.values()
+
+
+def run_step(io, est, meas, ref, args, event):
+    """One controller_step with its events (the calling convention's loop): est, meas, ref
+    copied into io = (est, meas, ref, volt_out, ftc_out) arrays, the kernel called, event(code)
+    run and the kernel called again while it returns an event code. Returns (volt, ftc)."""
+    e, m, r, v, f = io
+    e[:] = est
+    m[:] = meas
+    r[:] = ref
+    code = K.controller_step(e, m, r, v, f, *args)
+    while code:
+        event(code)
+        code = K.controller_step(e, m, r, v, f, *args)
+    return v, f
 
 
 @dataclass(frozen=True)

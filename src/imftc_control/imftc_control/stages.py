@@ -5,7 +5,7 @@ import numpy as np
 
 from imftc_common import contract as C
 from imftc_control import controller_kernel as K
-from imftc_control.controller import make_controller
+from imftc_control.controller import make_controller, run_step
 
 # open-loop source (not compiled): contract order -> the positional order it reads
 _X_HAT = C.ESTIMATE.take('i_s_alpha', 'i_s_beta', 'phi_r_alpha', 'phi_r_beta', 'omega')
@@ -68,12 +68,5 @@ class ControllerStage:
             u_a, u_b = self.ctrl.step(_X_HAT(est), (est[_IP_A], est[_IP_B]), _Y(meas),
                                       _REF(ref))
             return _VOLT((u_a, u_b, 0.0)), _FTC(self.ctrl.ftc_values())
-        e, m, r, v, f = self._io
-        e[:] = est
-        m[:] = meas
-        r[:] = ref
-        code = self.jit_step(e, m, r, v, f, *self.jit_args)
-        while code:
-            self.event(code)
-            code = self.jit_step(e, m, r, v, f, *self.jit_args)
+        v, f = run_step(self._io, est, meas, ref, self.jit_args, self.event)
         return tuple(v.tolist()), tuple(f.tolist())

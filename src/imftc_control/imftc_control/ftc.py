@@ -185,7 +185,7 @@ def steady_state_gain(Phi, Theta, q: float, r: float, iters: int = 20000, tol: f
         K = (P @ H.T) / S
         Pu = P - K @ H @ P
         Pn = Phi @ Pu @ Phi.T + Q
-        if np.max(np.abs(Pn - P)) < tol * max(1.0, np.max(np.abs(P))):
+        if np.abs(Pn - P).max() < tol * max(1.0, np.abs(P).max()):
             P = Pn
             break
         P = Pn
@@ -244,7 +244,7 @@ class PhasorFaultEstimator:
         for _ in range(iters):
             K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
             Pn = Phi @ (P - K @ H @ P) @ Phi.T + Q
-            if np.max(np.abs(Pn - P)) < tol * max(1.0, np.max(np.abs(P))):
+            if np.abs(Pn - P).max() < tol * max(1.0, np.abs(P).max()):
                 P = Pn
                 break
             P = Pn

@@ -1,8 +1,9 @@
 """Input-output linearization controller (IOLC) of rotor-flux modulus and speed (paper section 3).
 
-Scalar code (``math``; the control law compiled with numba, :mod:`.iolc_kernel`); no ROS
-import. The controller sees the state ``x = (i_sa, i_sb, phi_ra, phi_rb, omega)`` (an
-observer's estimate, or the true state in tests) and returns the stator-voltage vector
+Scalar code (``math``; the step, build-up law included, compiled with numba,
+:mod:`.iolc_kernel`); no ROS import. The controller sees the state
+``x = (i_sa, i_sb, phi_ra, phi_rb, omega)`` (an observer's estimate, or the true state in
+tests) and returns the stator-voltage vector
 ``(u_alpha, u_beta)`` held over one sample period Ts.
 
 Model (``imftc_plant.motor.derivatives``; omega is MECHANICAL, w_e = p*omega)::

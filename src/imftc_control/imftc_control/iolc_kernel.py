@@ -1,10 +1,10 @@
-"""Compiled control law of the IOLC outside the flux build-up (paper eq. 19-30, corrected).
+"""Compiled step of the IOLC (paper eq. 19-30, corrected) with the flux-build-up law.
 
 Not in the paper (implementation). ``IOLC.step`` and the controller kernel call
 :func:`iolc_step` (the flux-build-up law with its hysteresis, then :func:`iolc_law`), so the
-controller node, the monolithic simulator and the fused loop run one code path. Expressions and order are those of the
-Python step it replaces (iolc.py); numba without fastmath, math.cos/sin/sqrt are the C
-library's as in CPython: bitwise equal (bags unchanged).
+controller node, the monolithic simulator and the fused loop run one code path. Expressions
+and order are those of the Python step they replace (iolc.py); numba without fastmath,
+math.cos/sin/sqrt are the C library's as in CPython: bitwise equal (bags unchanged).
 
 Signature given: compiled (or loaded from numba's on-disk cache) at import.
 """

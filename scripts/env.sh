@@ -22,4 +22,13 @@ export IMFTC_ROOT="$ROOT"
 # numba's on-disk cache of the compiled kernels (cache=True), per checkout: a second run and
 # every node process load the machine code instead of compiling it (docs/performance.md).
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$ROOT/.numba_cache}"
+# ... filled once per kernel change (setup.sh empties it then): ~30 s on a fresh machine, so
+# that no node and no simulator run of the checkout compiles (a cold graph start would)
+if [ ! -e "$NUMBA_CACHE_DIR/.imftc-warm" ]; then
+  echo "env: compiling the numba kernels into $NUMBA_CACHE_DIR (once per kernel change)" >&2
+  _imftc_t=$SECONDS
+  python -m imftc_bringup.fused && touch "$NUMBA_CACHE_DIR/.imftc-warm" \
+    && echo "env: kernels compiled in $((SECONDS - _imftc_t)) s" >&2
+  unset _imftc_t
+fi
 export PYTHONUNBUFFERED=1

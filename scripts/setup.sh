@@ -30,10 +30,12 @@ fi
 # kernels it calls in other files (stage_kernel -> lo_kernel/ekf_kernel, the fused loop -> every
 # stage kernel; numba docs, "Cache invalidation fails to recognize changes in functions defined
 # in a different file"): the checkout's cache is emptied when any kernel source changes.
+CACHE="${NUMBA_CACHE_DIR:-$ROOT/.numba_cache}"   # as scripts/env.sh sets it
 kern_stamp="$(cd "$ROOT" && find src -name '*_kernel.py' -o -name 'jit.py' -o -name 'fused.py' \
   | sort | xargs cat | sha256sum | cut -c1-16)"
-if [ "$(cat "$ROOT/.numba_cache/.imftc-kernels" 2>/dev/null)" != "$kern_stamp" ]; then
-  rm -rf "$ROOT/.numba_cache"
-  mkdir -p "$ROOT/.numba_cache"
-  echo "$kern_stamp" > "$ROOT/.numba_cache/.imftc-kernels"
+if [ "$(cat "$CACHE/.imftc-kernels" 2>/dev/null)" != "$kern_stamp" ]; then
+  # only numba's own files (index .nbi, code .nbc): NUMBA_CACHE_DIR may be a directory of yours
+  mkdir -p "$CACHE"
+  find "$CACHE" \( -name '*.nbi' -o -name '*.nbc' -o -name '.imftc-warm' \) -delete
+  echo "$kern_stamp" > "$CACHE/.imftc-kernels"
 fi

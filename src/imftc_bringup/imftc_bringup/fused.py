@@ -145,3 +145,21 @@ def run(stages, N: int, rows=None, chunk: int = None, progress=None, scn=None):
         if progress is not None:
             progress(k_end - 1)
     return N + 1
+
+
+def main() -> int:
+    """Compile, or load from the cache, every stage kernel (at the imports above) and this loop
+    (one step of smoke.yaml): ``python -m imftc_bringup.fused``. scripts/env.sh runs it once per
+    kernel change, so that no node and no run of the checkout compiles."""
+    import os
+    from imftc_bringup.scenario import load
+    from imftc_bringup.sim import build_stages
+    root = os.environ.get('IMFTC_ROOT') or os.path.abspath(
+        os.path.join(os.path.dirname(__file__), '..', '..', '..'))
+    scn = load(os.path.join(root, 'ros_ws', 'scenarios', 'smoke.yaml'))
+    run(build_stages(scn, _OBSERVER_NAMES[0], True), 1, scn=scn)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -39,7 +39,10 @@ observers:
   # the true flux at standstill and through zero speed (issue 8).
   lo: {tau_p: 1.0e-3, gamma_r: 15.0}
   ekf:
-    gamma_r: 15.0
+    # Joint resistance estimation (EKFParams.q_r, docs/ftc.md): kappa (Rs = Rr x kappa) is a
+    # sixth, random-walk state of the filter with 1e-9 per step. The dual law (gamma_r = 15,
+    # beside the filter) stopped at kappa 0.88-0.92 for a plant at 0.7 (issue 8).
+    q_r: 1.0e-9
     # Cold start at standstill with no flux: both are KNOWN (speed 0.1 rad/s, flux 1 mWb std).
     # The default p0 (flux 1 Wb, speed 32 rad/s std) let a resistance mismatch during the flux
     # build-up be read as speed: 90 rad/s estimate spike at Rs = Rr x 2 (issue 8).

@@ -28,7 +28,7 @@ faults:
 observers:
   lo: {tau_p: 0.001, gamma_r: 15.0}
   ekf:
-    gamma_r: 15.0
+    q_r: 1.0e-9
     p0: [0.01, 0.01, 1.0e-06, 1.0e-06, 0.01]
     phi_min: 0.2
     q: [1.0e-05, 1.0e-05, 1.0e-08, 1.0e-08, 0.002]

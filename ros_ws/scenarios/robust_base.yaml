@@ -27,7 +27,7 @@ faults:
 observers:
   lo: {tau_p: 1.0e-3, gamma_r: 15.0}
   ekf:
-    gamma_r: 15.0
+    q_r: 1.0e-9
     p0: [1.0e-2, 1.0e-2, 1.0e-6, 1.0e-6, 1.0e-2]
     phi_min: 0.2
     q: [1.0e-5, 1.0e-5, 1.0e-8, 1.0e-8, 2.0e-3]

@@ -585,6 +585,54 @@ def test_resistance_adaptation_moves_to_the_plant_factor(name):
     assert ferr[50.0] < 0.25 * ferr[0.0]
 
 
+@pytest.mark.parametrize('factor', [1.6, 0.7])
+def test_joint_resistance_state_converges_to_the_plant_factor(factor):
+    """EKF with kappa as a sixth state (q_r = 1e-9, paper.yaml), same open-loop case as above
+    (60 V / 8 Hz, 2 N.m motoring, sensor noise 0.02 A), reset to the true state at 0.6 s with
+    kappa = 1 and the reset variance p_reset_r = 0.09. Measured (x1.6 / x0.7): kappa 1.588 /
+    0.700 at 0.1 s, 1.598 / 0.706 at the end; flux error at the end 0.06 % / 0.09 % against
+    2.6 % / 1.4 % for the non-adaptive filter. Checked with margins for another noise draw:
+    kappa within 3 % of the plant's from 0.2 s to the end, final flux error < 0.2 x that of the
+    non-adaptive EKF, speed error at the end < 1 rad/s."""
+    hot = MotorParams(Rs=factor * MOTOR.Rs, Rr=factor * MOTOR.Rr)
+    X, U, Y = simulate(V=60.0, f=8.0, T=2.6, t_load=0.0, T_L=2.0, motor=hot, noise=0.02)
+    ferr = {}
+    for q_r in (0.0, 1e-9):
+        obs = make_observer('ekf', MOTOR, TS, {'q_r': q_r})
+        obs.reset(X[K0, :5])
+        ks = []
+        for k in range(K0 + 1, len(Y)):
+            obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+            ks.append(obs.r_factor)
+        x = obs.x_hat
+        ferr[q_r] = math.hypot(x[2] - X[-1, 2], x[3] - X[-1, 3]) / math.hypot(*X[-1, 2:4])
+        if q_r:
+            late = np.array(ks[int(0.2 / TS):])
+            assert np.abs(late / factor - 1.0).max() < 0.03
+            assert abs(x[4] - X[-1, 4]) < 1.0
+        else:
+            assert ks[-1] == 1.0
+    assert ferr[1e-9] < 0.2 * ferr[0.0]
+
+
+def test_joint_resistance_validation_and_interface():
+    """q_r and the dual law exclude each other; bad values name their key; the public state
+    stays 5 long, P is 6x6 and reset accepts a 5x5 or 6x6 P."""
+    for cfg, key in (({'q_r': -1.0}, 'q_r'), ({'p0_r': 0.0}, 'p0_r'),
+                     ({'p_reset_r': -1.0}, 'p_reset_r'), ({'r_hold_regen': 1}, 'r_hold_regen'),
+                     ({'q_r': 1e-9, 'gamma_r': 15.0}, 'q_r')):
+        with pytest.raises(ValueError, match=f'observer.ekf.{key}'):
+            make_observer('ekf', MOTOR, TS, cfg)
+    ekf = make_observer('ekf', MOTOR, TS, {'q_r': 1e-9})
+    assert ekf.P.shape == (6, 6) and ekf.r_factor == 1.0
+    ekf.step(0.1, 0.0, 10.0, 0.0)
+    assert len(ekf.x_hat) == 5
+    ekf.reset([0.0] * 5, P=np.eye(5))
+    assert ekf.P.shape == (6, 6) and ekf.P[5, 5] == ekf.params.p_reset_r
+    with pytest.raises(ValueError, match='6x6'):
+        ekf.reset([0.0] * 5, P=np.eye(4))
+
+
 def test_resistance_adaptation_off_is_the_paper_observer():
     """gamma_r = 0 (default): bitwise the same estimates as before the option existed
     (kappa stays exactly 1, no coefficient is touched)."""

@@ -94,8 +94,8 @@ def halved_ts_scenario(scn, noise_density: bool = True):
 
     Not in the paper. Which parameters are per step (docstrings of ekf.EKFParams, ftc.FTCParams):
 
-    * EKF ``q`` (per-step process-noise covariance of a continuous white noise Q_c): q_d = Q_c Ts,
-      so q is halved. EKF ``r`` (per-sample measurement variance) is the sensor variance.
+    * EKF ``q`` and ``q_r`` (per-step process-noise covariances of a continuous white noise Q_c):
+      q_d = Q_c Ts, so they are halved. EKF ``r`` (per-sample measurement variance) is the sensor variance.
     * FTC exosystem estimator: its gain depends on q/r only; its continuous bandwidth is
       ~sqrt(q/r)/Ts (small-gain steady-state Kalman filter), so the same design needs
       q/r x 1/4: q x 1/2 (per-step process noise, as above) and r x 2 (a per-sample noise
@@ -119,6 +119,8 @@ def halved_ts_scenario(scn, noise_density: bool = True):
     ekf = dict(obs.get('ekf') or {})
     r_factor = 2.0 if noise_density else 1.0
     ekf['q'] = [0.5 * v for v in scn.observers['ekf'].q]
+    if scn.observers['ekf'].q_r > 0:         # kappa's random walk, per step as q
+        ekf['q_r'] = 0.5 * scn.observers['ekf'].q_r
     ekf['r'] = [r_factor * v for v in scn.observers['ekf'].r]
     ekf.setdefault('p0', list(scn.observers['ekf'].p0))
     ekf.setdefault('p_reset', list(scn.observers['ekf'].p_reset))
@@ -395,7 +397,7 @@ def write_doc(path, cmd, results, ts_results, wall, workers):
     w('Scaling of the per-step parameters (`results.halved_ts_scenario`), so that the '
       'continuous-time design is the same:')
     w('')
-    w('* EKF `q` x 1/2 (per-step covariance of a continuous process noise, q_d = Q_c Ts); '
+    w('* EKF `q`, `q_r` x 1/2 (per-step covariance of a continuous process noise, q_d = Q_c Ts); '
       'EKF `r` = sensor variance (see noise below).')
     w('* FTC exosystem estimator: its gain depends on q/r and its bandwidth is ~sqrt(q/r)/Ts, so '
       'q/r x 1/4 keeps it (q x 1/2 and r x 2, or q x 1/4 with the per-sample noise unchanged).')

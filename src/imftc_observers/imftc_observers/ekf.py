@@ -29,6 +29,16 @@ update with y_k:   nu = y_k - C X-,   S = C P- C^T + R (2x2, inverted in closed 
 The paper's eq. 36 writes the correction with Y(k) - C X(k) of the previous sample (a one-step
 lag); here the innovation uses the prediction to t_k and the measurement at t_k.
 
+Resistance factor (not in the paper, issue 8): with ``q_r > 0`` the state is augmented with
+kappa (Rs, Rr = kappa x nominal, the thermal assumption of :func:`.base.resistance_step`), a
+random walk: X = [i_s, phi_r, omega, kappa], F and P 6x6, F's kappa column the exact
+derivative of the discrete map through a1, a4, a5 (all proportional to kappa). This is the
+augmented (joint) EKF of induction-motor resistance identification (Atkinson, Acarnley &
+Finch, IEEE TIA 27(6) 1991, rotor resistance; Barut, Bogosyan & Gokasan, IEEE TIE 54(1) 2007,
+stator and rotor resistance with the speed); docs/ftc.md says why it replaced the dual law
+here. kappa is a consider parameter (Schmidt-Kalman: zero gain, variance kept, cross-
+covariances updated) while regenerating and after a detected fault (EKFParams.r_hold_regen).
+
 Deviation from the paper: eq. 38 adds a PI speed-adaptation law on top of the EKF. With omega
 a state of the filter, the Kalman gain already maps the current innovation onto omega (through
 the cross-covariance P_{omega,i} built by the omega column of F); a second, PI-driven speed
@@ -45,9 +55,10 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from imftc_common.checks import finite_number, is_finite_number
+from imftc_common.checks import finite_number, is_finite_number, non_negative, positive
 from . import ekf_kernel as K
-from .base import Observer, check_resistance_params, check_state, resistance_step
+from .base import (P_REGEN, Observer, check_resistance_params, check_state,
+                   resistance_step)
 from .registry import ObserverType
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
@@ -76,7 +87,26 @@ class EKFParams:
     gamma_r, r_factor_min, r_factor_max: resistance-factor adaptation, as the LO's
        (LOParams; base.resistance_step), driven by the EKF's innovation and run beside the
        filter (dual estimation: kappa is not a state, so F, P stay 5x5 and the paper's filter
-       is unchanged when gamma_r = 0).
+       is unchanged when gamma_r = 0). r_factor_min/max also clamp the joint kappa (q_r).
+    q_r: > 0 makes kappa (Rs, Rr = kappa x nominal) a sixth state of the filter, a random walk
+       with this per-step variance (joint estimation, the augmented EKF of resistance
+       identification; docs/ftc.md); F, P are then 6x6 and gamma_r must be 0. Why not the
+       dual law: beside the filter its gradient sees only the part of the current error the
+       flux and speed states leave (Rs = Rr x 0.7, reversal: kappa stopped at 0.88-0.92), and
+       at speed it moved kappa away from the plant's; the joint filter's gain weighs the
+       kappa, speed and flux directions with their cross-covariances. Default 1e-9 per step
+       (Ts = 200 us): a thermal drift of ~0.1 per minute would need only ~1e-12; the larger
+       value keeps kappa's gain alive after convergence (measured, docs/ftc.md).
+    p0_r, p_reset_r: kappa's initial variance (cold start; std 0.3, the issue's -30 % ..
+       +100 % range) and the one installed by reset(): the same, because a swapped-in
+       estimate carries no kappa (the filter keeps its own, possibly stale, value). Measured
+       (open loop, plant x1.6 / x0.7, reset to the true state): with 0.09 kappa is within 1 %
+       in 0.1 s and the speed error peaks at 0.7 rad/s; with 1e-4 kappa is still 23 % / 27 %
+       off after 2 s and the speed error peaks at 1.7 / 1.5 rad/s.
+    r_hold_regen: with q_r > 0, kappa is a consider parameter (Schmidt: no gain, variance
+       kept, cross-covariances updated) while the estimated mechanical power is below
+       -base.P_REGEN (regenerating: Kubota's unstable region, base.resistance_step), and
+       while ``hold_resistance`` is set (after a detected fault).
     phi_min: below this a-priori flux modulus (Wb) the speed is not corrected (0: always).
        At zero flux the current equation does not depend on the speed (its only speed term
        is p omega J phi_r), so during the flux build-up any model error (a resistance
@@ -95,6 +125,10 @@ class EKFParams:
     r_factor_min: float = 0.5
     r_factor_max: float = 3.0
     phi_min: float = 0.0
+    q_r: float = 0.0
+    p0_r: float = 0.09
+    p_reset_r: float = 0.09
+    r_hold_regen: bool = True
 
     def validate(self, prefix: str = 'observer.ekf') -> None:
         """Raise ValueError('observer.ekf.<key>: reason')."""
@@ -114,6 +148,15 @@ class EKFParams:
         if not is_finite_number(self.phi_min) or self.phi_min < 0:
             raise ValueError(f'{prefix}.phi_min: must be a number >= 0 (0: off), '
                              f'got {self.phi_min!r}')
+        finite_number(self.q_r, f'{prefix}.q_r', '>= 0 (0: off)', non_negative)
+        finite_number(self.p0_r, f'{prefix}.p0_r', '> 0', positive)
+        finite_number(self.p_reset_r, f'{prefix}.p_reset_r', '> 0', positive)
+        if not isinstance(self.r_hold_regen, bool):
+            raise ValueError(f'{prefix}.r_hold_regen: must be true or false, '
+                             f'got {self.r_hold_regen!r}')
+        if self.q_r > 0 and self.gamma_r > 0:
+            raise ValueError(f'{prefix}.q_r: joint kappa estimation (q_r > 0) excludes the '
+                             f'dual law (gamma_r = {self.gamma_r!r}); set one of them to 0')
 
 
 def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
@@ -176,13 +219,18 @@ class ExtendedKalmanFilter(Observer):
                  x0: Optional[Sequence[float]] = None):
         c = self._setup(motor, Ts, params, EKFParams)
         p = self.params
-        self._Q = np.diag(np.asarray(p.q, dtype=float))
+        self._joint = p.q_r > 0           # kappa = x[5] (EKFParams.q_r)
+        n = 6 if self._joint else 5
+        self._Q = np.diag(np.asarray(tuple(p.q) + ((p.q_r,) if self._joint else ()),
+                                     dtype=float))
         self._r1 = float(p.r[0])
         self._r2 = float(p.r[1])
-        self._F = np.eye(5)               # rows 0-3 written by the kernel, row 4 = [0 0 0 0 1]
-        self._T = np.empty((5, 5))
+        self._F = np.eye(n)               # rows 0-3 written by the kernel, rows 4.. identity
+        self._T = np.empty((n, n))
         self._out = np.zeros(K.OUT_LEN)
-        self._x = np.zeros(5)             # the kernel's posterior; x_hat is its list copy
+        self._x = np.zeros(n)             # the kernel's posterior; x_hat is its list copy
+        if self._joint:
+            self._x[5] = 1.0
         h = self.Ts
         kc = np.zeros(K.CONST_LEN)
         kc[K.C_H] = h
@@ -197,17 +245,24 @@ class ExtendedKalmanFilter(Observer):
         kc[K.C_R1] = self._r1
         kc[K.C_R2] = self._r2
         kc[K.C_PHIMIN2] = p.phi_min * p.phi_min
+        kc[K.C_KT] = c.k_T
+        kc[K.C_PREGEN] = P_REGEN if p.r_hold_regen else np.inf
+        kc[K.C_RMIN] = p.r_factor_min
+        kc[K.C_RMAX] = p.r_factor_max
         self._kc = kc
         self._adapt_r = p.gamma_r > 0
         self._r_rate = p.gamma_r * abs(c.a1) * h
         self._nom = (c.a1, c.a4, c.a5)
         self.r_factor = 1.0
-        self.P = np.diag(np.asarray(p.p0, dtype=float))
+        self.P = self._diag(p.p0, p.p0_r)
         self._set_state(check_state([0.0] * 5 if x0 is None else x0, 'observer.ekf'))
+
+    def _diag(self, d5, d_r):
+        return np.diag(np.asarray(tuple(d5) + ((d_r,) if self._joint else ()), dtype=float))
 
     def _set_state(self, x) -> None:
         self.x_hat = list(x)
-        self._x[:] = self.x_hat
+        self._x[:5] = self.x_hat
         self.i_pred = (x[0], x[1])
         self.innovation = (0.0, 0.0)
         self.S = ((self._r1, 0.0), (0.0, self._r2))
@@ -219,15 +274,23 @@ class ExtendedKalmanFilter(Observer):
 
         A swapped-in estimate comes from a converged observer, so the cold-start P0 (large
         flux/speed uncertainty, large early gains) would make the swap bump; p_reset encodes
-        "believed to a fraction of a rad/s". Not in the paper (observer swap).
+        "believed to a fraction of a rad/s". With joint kappa (q_r > 0) kappa keeps its value
+        (``x_hat`` has none), its variance becomes p_reset_r, and ``P`` is 6x6 (a 5x5 ``P``
+        is completed with p_reset_r). Not in the paper (observer swap).
         """
         x = check_state(x_hat, 'observer.ekf')
         if P is None:
-            self.P = np.diag(np.asarray(self.params.p_reset, dtype=float))
+            self.P = self._diag(self.params.p_reset, self.params.p_reset_r)
         else:
             P = np.array(P, dtype=float)
-            if P.shape != (5, 5) or not np.all(np.isfinite(P)):
-                raise ValueError(f'observer.ekf.P: must be a finite 5x5 matrix, got {P.shape}')
+            n = self._x.shape[0]
+            if P.shape == (5, 5) and n == 6:
+                P6 = self._diag([0.0] * 5, self.params.p_reset_r)
+                P6[:5, :5] = P
+                P = P6
+            if P.shape != (n, n) or not np.all(np.isfinite(P)):
+                raise ValueError(f'observer.ekf.P: must be a finite {n}x{n} matrix, '
+                                 f'got {P.shape}')
             self.P = 0.5 * (P + P.T)
         self._set_state(x)
 
@@ -240,11 +303,15 @@ class ExtendedKalmanFilter(Observer):
         w_prior = self.x_hat[4]     # omega of the prediction (random walk: held)
         P = self.P.copy()           # replaced, never mutated in place (Observer contract)
         o = self._out
+        if self._joint:
+            self._kc[K.C_HOLD] = 1.0 if self.hold_resistance else 0.0
         K.ekf_step(self._x, P, self._Q, self._kc, y_alpha, y_beta, u_alpha, u_beta,
                    d_alpha, d_beta, self._F, self._T, o)
         self.P = P
         i1r, i1i, na, nb, s11, s12, s22, nis, p1r, p1i = o.tolist()
         x = self._x.tolist()
+        if self._joint:
+            self.r_factor = x.pop()
         self.x_hat = x
         self.i_pred = (i1r, i1i)
         self.innovation = (na, nb)
@@ -259,7 +326,12 @@ class ExtendedKalmanFilter(Observer):
         self.k += 1
 
     def _set_r_factor(self, kappa: float) -> None:
-        """Rs, Rr = kappa x nominal: a1, a4, a5 (and kap, ddel) are proportional to kappa."""
+        """Rs, Rr = kappa x nominal: a1, a4, a5 (and kap, ddel) are proportional to kappa.
+        Joint estimation: kappa is the state x[5] (the kernel scales the nominal a1, a4, a5)."""
+        if self._joint:
+            self._x[5] = kappa
+            self.r_factor = kappa
+            return
         a1, a4, a5 = self._nom
         kc = self._kc
         kc[K.C_A1] = a1 * kappa

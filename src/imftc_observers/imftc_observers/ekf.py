@@ -94,9 +94,12 @@ class EKFParams:
        dual law: beside the filter its gradient sees only the part of the current error the
        flux and speed states leave (Rs = Rr x 0.7, reversal: kappa stopped at 0.88-0.92), and
        at speed it moved kappa away from the plant's; the joint filter's gain weighs the
-       kappa, speed and flux directions with their cross-covariances. Default 1e-9 per step
-       (Ts = 200 us): a thermal drift of ~0.1 per minute would need only ~1e-12; the larger
-       value keeps kappa's gain alive after convergence (measured, docs/ftc.md).
+       kappa, speed and flux directions with their cross-covariances. Default 0 (off, the
+       paper's filter); paper.yaml and the issue 8 scenarios use 1e-9 per step (Ts = 200 us,
+       kappa std 0.1 after ~2 min without information: slow against the electrical
+       dynamics, fast against a thermal drift). Measured (mismatch x0.7 / x2, reversal and
+       5 rad/s hold, seed 1): 1e-10, 1e-9, 1e-8 give the same true-flux error within 0.05
+       points (0.09-0.28 %); the figure is not sensitive to it.
     p0_r, p_reset_r: kappa's initial variance (cold start; std 0.3, the issue's -30 % ..
        +100 % range) and the one installed by reset(): the same, because a swapped-in
        estimate carries no kappa (the filter keeps its own, possibly stale, value). Measured
@@ -105,8 +108,11 @@ class EKFParams:
        off after 2 s and the speed error peaks at 1.7 / 1.5 rad/s.
     r_hold_regen: with q_r > 0, kappa is a consider parameter (Schmidt: no gain, variance
        kept, cross-covariances updated) while the estimated mechanical power is below
-       -base.P_REGEN (regenerating: Kubota's unstable region, base.resistance_step), and
-       while ``hold_resistance`` is set (after a detected fault).
+       -base.P_REGEN (regenerating: Kubota's unstable region, base.resistance_step); it
+       always is while ``hold_resistance`` is set (after a detected fault). Measured: the
+       joint filter does not need it on the issue 8 cases (reversal x0.7: 0.16 % true-flux
+       error without, 0.12 % with); kept on, as the physics says kappa is weakly observable
+       there.
     phi_min: below this a-priori flux modulus (Wb) the speed is not corrected (0: always).
        At zero flux the current equation does not depend on the speed (its only speed term
        is p omega J phi_r), so during the flux build-up any model error (a resistance

@@ -36,21 +36,11 @@ O_I1R, O_I1I, O_NA, O_NB, O_S11, O_S12, O_S22, O_NIS, O_P1R, O_P1I = range(10)
 OUT_LEN = 10
 
 
-@njit('void(f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8, f8, f8, f8, f8, f8[:, ::1], '
-      'f8[:, ::1], f8[::1])', cache=True)
-def ekf_step(x, P, Q, c, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, F, T, out):
-    """One EKF step in place: ``x`` (n) and ``P`` (n x n) from the posterior at t_{k-1} to the
-    posterior at t_k (paper eq. 35-37; ekf.py module docstring). ``F``, ``T`` are n x n scratch
-    arrays (F's rows 4.. must be those of the identity).
-
-    n = 5: the paper's state. n = 6: x[5] = kappa, the resistance factor (Rs, Rr = kappa x
-    nominal: a1, a4, a5 of ``c`` are the NOMINAL values, multiplied by kappa here), a
-    random-walk state (joint estimation, ekf.py); its Jacobian column is the exact kappa
-    derivative of the discrete map. While regenerating (a-priori omega T_e < -c[C_PREGEN]) or
-    with c[C_HOLD] > 0, kappa is a consider parameter (Schmidt): its gain is zero and its
-    variance is not reduced, its cross-covariances are updated as the optimal filter's.
-    With n = 5, kappa = 1.0 and the arithmetic is that of the 5-state filter bit for bit."""
-    n = x.shape[0]
+@njit(inline='always')
+def _step(x, P, Q, c, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, F, T, out, n):
+    """The body of :func:`ekf_step` for a state of n (a literal 5 or 6 at each call, so the
+    compiler sees fixed loop bounds and unrolls the small products: measured, the 6-state
+    step took 0.47 us with fixed bounds against 0.86 us with n = x.shape[0])."""
     joint = n == 6
     r = x[5] if joint else 1.0
     h = c[C_H]
@@ -220,3 +210,23 @@ def ekf_step(x, P, Q, c, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, F, T
     out[O_NIS] = na * wa + nb * wb
     out[O_P1R] = p1.real
     out[O_P1I] = p1.imag
+
+
+@njit('void(f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8, f8, f8, f8, f8, f8[:, ::1], '
+      'f8[:, ::1], f8[::1])', cache=True)
+def ekf_step(x, P, Q, c, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, F, T, out):
+    """One EKF step in place: ``x`` (n) and ``P`` (n x n) from the posterior at t_{k-1} to the
+    posterior at t_k (paper eq. 35-37; ekf.py module docstring). ``F``, ``T`` are n x n scratch
+    arrays (F's rows 4.. must be those of the identity).
+
+    n = 5: the paper's state. n = 6: x[5] = kappa, the resistance factor (Rs, Rr = kappa x
+    nominal: a1, a4, a5 of ``c`` are the NOMINAL values, multiplied by kappa here), a
+    random-walk state (joint estimation, ekf.py); its Jacobian column is the exact kappa
+    derivative of the discrete map. While regenerating (a-priori omega T_e < -c[C_PREGEN]) or
+    with c[C_HOLD] > 0, kappa is a consider parameter (Schmidt): its gain is zero and its
+    variance is not reduced, its cross-covariances are updated as the optimal filter's.
+    With n = 5, kappa = 1.0 and the arithmetic is that of the 5-state filter bit for bit."""
+    if x.shape[0] == 6:
+        _step(x, P, Q, c, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, F, T, out, 6)
+    else:
+        _step(x, P, Q, c, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, F, T, out, 5)

@@ -95,9 +95,9 @@ class EKFParams:
        flux and speed states leave (Rs = Rr x 0.7, reversal: kappa stopped at 0.88-0.92), and
        at speed it moved kappa away from the plant's; the joint filter's gain weighs the
        kappa, speed and flux directions with their cross-covariances. Default 0 (off, the
-       paper's filter); paper.yaml and the issue 8 scenarios use 1e-9 per step (Ts = 200 us,
-       kappa std 0.1 after ~2 min without information: slow against the electrical
-       dynamics, fast against a thermal drift). Measured (mismatch x0.7 / x2, reversal and
+       paper's filter); paper.yaml and the issue 8 scenarios use 1e-9 per step (Ts = 200 us:
+       5e-6 per second, kappa std 0.1 after ~30 min without information, the order of a
+       winding's thermal time constant). Measured (mismatch x0.7 / x2, reversal and
        5 rad/s hold, seed 1): 1e-10, 1e-9, 1e-8 give the same true-flux error within 0.05
        points (0.09-0.28 %); the figure is not sensitive to it.
     p0_r, p_reset_r: kappa's initial variance (cold start; std 0.3, the issue's -30 % ..

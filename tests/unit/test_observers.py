@@ -550,6 +550,18 @@ def test_lo_proportional_filter_makes_speed_noise_follow_the_noise_density():
 # --------------------------------------------------------------------------------------------
 # resistance-factor adaptation (issue 8; base.resistance_step, Kubota et al. 1993)
 # --------------------------------------------------------------------------------------------
+def _track_kappa(obs, X, U, Y):
+    """Run ``obs`` from the true state at K0; return its kappa per step and the final
+    relative flux error."""
+    obs.reset(X[K0, :5])
+    ks = []
+    for k in range(K0 + 1, len(Y)):
+        obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
+        ks.append(obs.r_factor)
+    x = obs.x_hat
+    return ks, math.hypot(x[2] - X[-1, 2], x[3] - X[-1, 3]) / math.hypot(*X[-1, 2:4])
+
+
 @pytest.mark.parametrize('name', ['lo', 'ekf'])
 def test_resistance_adaptation_moves_to_the_plant_factor(name):
     """Plant Rs, Rr = 1.6 x nominal, open loop at low frequency (60 V / 8 Hz, 2 N.m motoring
@@ -566,13 +578,7 @@ def test_resistance_adaptation_moves_to_the_plant_factor(name):
     ferr = {}
     for gamma in (0.0, 15.0, 50.0):
         obs = make_observer(name, MOTOR, TS, {'gamma_r': gamma})
-        obs.reset(X[K0, :5])
-        ks = []
-        for k in range(K0 + 1, len(Y)):
-            obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
-            ks.append(obs.r_factor)
-        x = obs.x_hat
-        ferr[gamma] = math.hypot(x[2] - X[-1, 2], x[3] - X[-1, 3]) / math.hypot(*X[-1, 2:4])
+        ks, ferr[gamma] = _track_kappa(obs, X, U, Y)
         if gamma:
             samples = ks[::2000] + [ks[-1]]
             assert all(b >= a for a, b in zip(samples, samples[1:])), samples
@@ -599,17 +605,11 @@ def test_joint_resistance_state_converges_to_the_plant_factor(factor):
     ferr = {}
     for q_r in (0.0, 1e-9):
         obs = make_observer('ekf', MOTOR, TS, {'q_r': q_r})
-        obs.reset(X[K0, :5])
-        ks = []
-        for k in range(K0 + 1, len(Y)):
-            obs.step(Y[k, 0], Y[k, 1], U[k, 0], U[k, 1])
-            ks.append(obs.r_factor)
-        x = obs.x_hat
-        ferr[q_r] = math.hypot(x[2] - X[-1, 2], x[3] - X[-1, 3]) / math.hypot(*X[-1, 2:4])
+        ks, ferr[q_r] = _track_kappa(obs, X, U, Y)
         if q_r:
             late = np.array(ks[int(0.2 / TS):])
             assert np.abs(late / factor - 1.0).max() < 0.03
-            assert abs(x[4] - X[-1, 4]) < 1.0
+            assert abs(obs.x_hat[4] - X[-1, 4]) < 1.0
         else:
             assert ks[-1] == 1.0
     assert ferr[1e-9] < 0.2 * ferr[0.0]

@@ -108,7 +108,8 @@ def test_observer_kernel_on_copies_equals_step(paper, inputs, name):
     assert (got[E.i_s_alpha], got[E.i_s_beta], got[E.phi_r_alpha], got[E.phi_r_beta],
             got[E.omega]) == tuple(o.x_hat)
     assert (got[E.i_pred_alpha], got[E.i_pred_beta]) == o.i_pred
-    # gamma_r = 15 in paper.yaml: kappa adapts before the hold window and is frozen inside it
+    # paper.yaml (LO gamma_r, EKF joint q_r): kappa adapts before the hold window and is
+    # frozen inside it
     assert kappa[1499] != 1.0
     assert len(set(kappa[1500:1800])) == 1
     assert math.isfinite(o.x_hat[4])
@@ -133,8 +134,11 @@ def test_observer_reset_reaches_the_kernel_state(paper, inputs):
         twin = make_observer(name, paper.drive_model, paper.run.Ts, paper.observers[name])
         twin.reset(x0)
         if name == 'ekf':        # the EKF keeps its resistance factor through a reset
-            from imftc_observers import stage_kernel as SK
-            SK.ekf_set_r_factor(twin._kc, twin._r, st.obs.r_factor)
+            if twin._joint:      # joint kappa (q_r in paper.yaml): the state x[5]
+                twin._x[5] = st.obs.r_factor
+            else:
+                from imftc_observers import stage_kernel as SK
+                SK.ekf_set_r_factor(twin._kc, twin._r, st.obs.r_factor)
         meas, volt, _ = inputs[1800][1:]
         out = st.step(meas, volt, (0.0,) * len(C.FTC.fields))
         twin.step(meas[M.i_alpha], meas[M.i_beta], volt[V.u_alpha], volt[V.u_beta])

@@ -29,6 +29,16 @@ update with y_k:   nu = y_k - C X-,   S = C P- C^T + R (2x2, inverted in closed 
 The paper's eq. 36 writes the correction with Y(k) - C X(k) of the previous sample (a one-step
 lag); here the innovation uses the prediction to t_k and the measurement at t_k.
 
+Resistance factor (not in the paper, issue 8): with ``q_r > 0`` the state is augmented with
+kappa (Rs, Rr = kappa x nominal, the thermal assumption of :func:`.base.resistance_step`), a
+random walk: X = [i_s, phi_r, omega, kappa], F and P 6x6, F's kappa column the exact
+derivative of the discrete map through a1, a4, a5 (all proportional to kappa). This is the
+augmented (joint) EKF of induction-motor resistance identification (Atkinson, Acarnley &
+Finch, IEEE TIA 27(6) 1991, rotor resistance; Barut, Bogosyan & Gokasan, IEEE TIE 54(1) 2007,
+stator and rotor resistance with the speed); docs/ftc.md says why it replaced the dual law
+here. kappa is a consider parameter (Schmidt-Kalman: zero gain, variance kept, cross-
+covariances updated) while regenerating and after a detected fault (EKFParams.r_hold_regen).
+
 Deviation from the paper: eq. 38 adds a PI speed-adaptation law on top of the EKF. With omega
 a state of the filter, the Kalman gain already maps the current innovation onto omega (through
 the cross-covariance P_{omega,i} built by the omega column of F); a second, PI-driven speed
@@ -45,10 +55,11 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from imftc_common.checks import finite_number, is_finite_number
+from imftc_common.checks import finite_number, is_finite_number, non_negative, positive
 from . import ekf_kernel as K
 from . import stage_kernel as SK
-from .base import KernelObserver, check_resistance_params, check_state, resistance_vector
+from .base import (P_REGEN, KernelObserver, check_resistance_params, check_state,
+                   resistance_vector)
 from .registry import ObserverType
 
 __all__ = ['EKFParams', 'ExtendedKalmanFilter', 'ekf_model']
@@ -77,7 +88,32 @@ class EKFParams:
     gamma_r, r_factor_min, r_factor_max: resistance-factor adaptation, as the LO's
        (LOParams; base.resistance_step), driven by the EKF's innovation and run beside the
        filter (dual estimation: kappa is not a state, so F, P stay 5x5 and the paper's filter
-       is unchanged when gamma_r = 0).
+       is unchanged when gamma_r = 0). r_factor_min/max also clamp the joint kappa (q_r).
+    q_r: > 0 makes kappa (Rs, Rr = kappa x nominal) a sixth state of the filter, a random walk
+       with this per-step variance (joint estimation, the augmented EKF of resistance
+       identification; docs/ftc.md); F, P are then 6x6 and gamma_r must be 0. Why not the
+       dual law: beside the filter its gradient sees only the part of the current error the
+       flux and speed states leave (Rs = Rr x 0.7, reversal: kappa stopped at 0.88-0.92), and
+       at speed it moved kappa away from the plant's; the joint filter's gain weighs the
+       kappa, speed and flux directions with their cross-covariances. Default 0 (off, the
+       paper's filter); paper.yaml and the issue 8 scenarios use 1e-9 per step (Ts = 200 us:
+       5e-6 per second, kappa std 0.1 after ~30 min without information, the order of a
+       winding's thermal time constant). Measured (mismatch x0.7 / x2, reversal and
+       5 rad/s hold, seed 1): 1e-10, 1e-9, 1e-8 give the same true-flux error within 0.05
+       points (0.09-0.28 %); the figure is not sensitive to it.
+    p0_r, p_reset_r: kappa's initial variance (cold start; std 0.3, the issue's -30 % ..
+       +100 % range) and the one installed by reset(): the same, because a swapped-in
+       estimate carries no kappa (the filter keeps its own, possibly stale, value). Measured
+       (open loop, plant x1.6 / x0.7, reset to the true state): with 0.09 kappa is within 1 %
+       in 0.1 s and the speed error peaks at 0.7 rad/s; with 1e-4 kappa is still 23 % / 27 %
+       off after 2 s and the speed error peaks at 1.7 / 1.5 rad/s.
+    r_hold_regen: with q_r > 0, kappa is a consider parameter (Schmidt: no gain, variance
+       kept, cross-covariances updated) while the estimated mechanical power is below
+       -base.P_REGEN (regenerating: Kubota's unstable region, base.resistance_step); it
+       always is while ``hold_resistance`` is set (after a detected fault). Measured: the
+       joint filter does not need it on the issue 8 cases (reversal x0.7: 0.16 % true-flux
+       error without, 0.12 % with); kept on, as the physics says kappa is weakly observable
+       there.
     phi_min: below this a-priori flux modulus (Wb) the speed is not corrected (0: always).
        At zero flux the current equation does not depend on the speed (its only speed term
        is p omega J phi_r), so during the flux build-up any model error (a resistance
@@ -96,6 +132,10 @@ class EKFParams:
     r_factor_min: float = 0.5
     r_factor_max: float = 3.0
     phi_min: float = 0.0
+    q_r: float = 0.0
+    p0_r: float = 0.09
+    p_reset_r: float = 0.09
+    r_hold_regen: bool = True
 
     def validate(self, prefix: str = 'observer.ekf') -> None:
         """Raise ValueError('observer.ekf.<key>: reason')."""
@@ -115,6 +155,15 @@ class EKFParams:
         if not is_finite_number(self.phi_min) or self.phi_min < 0:
             raise ValueError(f'{prefix}.phi_min: must be a number >= 0 (0: off), '
                              f'got {self.phi_min!r}')
+        finite_number(self.q_r, f'{prefix}.q_r', '>= 0 (0: off)', non_negative)
+        finite_number(self.p0_r, f'{prefix}.p0_r', '> 0', positive)
+        finite_number(self.p_reset_r, f'{prefix}.p_reset_r', '> 0', positive)
+        if not isinstance(self.r_hold_regen, bool):
+            raise ValueError(f'{prefix}.r_hold_regen: must be true or false, '
+                             f'got {self.r_hold_regen!r}')
+        if self.q_r > 0 and self.gamma_r > 0:
+            raise ValueError(f'{prefix}.q_r: joint kappa estimation (q_r > 0) excludes the '
+                             f'dual law (gamma_r = {self.gamma_r!r}); set one of them to 0')
 
 
 def ekf_model(c, Ts: float, x: Sequence[float], u_a: float, u_b: float,
@@ -177,13 +226,18 @@ class ExtendedKalmanFilter(KernelObserver):
                  x0: Optional[Sequence[float]] = None):
         c = self._setup(motor, Ts, params, EKFParams)
         p = self.params
-        self._Q = np.diag(np.asarray(p.q, dtype=float))
+        self._joint = p.q_r > 0           # kappa = x[5] (EKFParams.q_r)
+        n = 6 if self._joint else 5
+        self._Q = np.diag(np.asarray(tuple(p.q) + ((p.q_r,) if self._joint else ()),
+                                     dtype=float))
         self._r1 = float(p.r[0])
         self._r2 = float(p.r[1])
-        self._F = np.eye(5)               # rows 0-3 written by the kernel, row 4 = [0 0 0 0 1]
-        self._T = np.empty((5, 5))
+        self._F = np.eye(n)               # rows 0-3 written by the kernel, rows 4.. identity
+        self._T = np.empty((n, n))
         self._out = np.zeros(K.OUT_LEN)
-        self._x = np.zeros(5)             # the kernel's posterior; x_hat is its list copy
+        self._x = np.zeros(n)             # the kernel's posterior; x_hat is its list copy
+        if self._joint:
+            self._x[5] = 1.0
         h = self.Ts
         kc = np.zeros(K.CONST_LEN)
         kc[K.C_H] = h
@@ -198,14 +252,22 @@ class ExtendedKalmanFilter(KernelObserver):
         kc[K.C_R1] = self._r1
         kc[K.C_R2] = self._r2
         kc[K.C_PHIMIN2] = p.phi_min * p.phi_min
+        kc[K.C_KT] = c.k_T
+        kc[K.C_PREGEN] = P_REGEN if p.r_hold_regen else np.inf
+        kc[K.C_RMIN] = p.r_factor_min
+        kc[K.C_RMAX] = p.r_factor_max
         self._kc = kc
-        # resistance-factor adaptation (stage_kernel's r vector): a1, a4, a5 scale with kappa
+        # resistance-factor adaptation of the dual law (stage_kernel's r vector; off with
+        # joint kappa, EKFParams): a1, a4, a5 scale with kappa
         self._r = resistance_vector(p, c, h, (c.a1, c.a4, c.a5))
-        self._P = np.diag(np.asarray(p.p0, dtype=float))
+        self._P = self._diag(p.p0, p.p0_r)
         # the kernel's arguments after the stage's (stage_kernel.*_stage_step)
         self.jit_arrays = (self._x, self._P, self._Q, self._kc, self._F, self._T, self._r,
                            self._out)
         self._set_state(check_state([0.0] * 5 if x0 is None else x0, 'observer.ekf'))
+
+    def _diag(self, d5, d_r):
+        return np.diag(np.asarray(tuple(d5) + ((d_r,) if self._joint else ()), dtype=float))
 
     # -- the public attributes, read from the kernel's arrays (KernelObserver) -------------
     _O_IPRED = (K.O_I1R, K.O_I1I)
@@ -221,11 +283,17 @@ class ExtendedKalmanFilter(KernelObserver):
 
     @property
     def P(self) -> np.ndarray:
-        """Posterior covariance (a copy: the kernel updates its own array in place)."""
+        """Posterior covariance, 5x5, or 6x6 with joint kappa (a copy: the kernel updates its
+        own array in place)."""
         return self._P.copy()
 
+    @property
+    def r_factor(self) -> float:
+        """Resistance factor kappa: the state x[5] with joint estimation, else the dual law's."""
+        return float(self._x[5]) if self._joint else float(self._r[SK.R_KAPPA])
+
     def _set_state(self, x) -> None:
-        self._x[:] = x
+        self._x[:5] = x                               # joint kappa x[5] keeps its value
         o = self._out
         o[:] = 0.0                                    # innovation, S12, nis
         o[K.O_I1R], o[K.O_I1I] = x[0], x[1]           # i_pred
@@ -237,15 +305,23 @@ class ExtendedKalmanFilter(KernelObserver):
 
         A swapped-in estimate comes from a converged observer, so the cold-start P0 (large
         flux/speed uncertainty, large early gains) would make the swap bump; p_reset encodes
-        "believed to a fraction of a rad/s". Not in the paper (observer swap).
+        "believed to a fraction of a rad/s". With joint kappa (q_r > 0) kappa keeps its value
+        (``x_hat`` has none), its variance becomes p_reset_r, and ``P`` is 6x6 (a 5x5 ``P``
+        is completed with p_reset_r). Not in the paper (observer swap).
         """
         x = check_state(x_hat, 'observer.ekf')
         if P is None:
-            self._P[:] = np.diag(np.asarray(self.params.p_reset, dtype=float))
+            self._P[:] = self._diag(self.params.p_reset, self.params.p_reset_r)
         else:
             P = np.array(P, dtype=float)
-            if P.shape != (5, 5) or not np.all(np.isfinite(P)):
-                raise ValueError(f'observer.ekf.P: must be a finite 5x5 matrix, got {P.shape}')
+            n = self._x.shape[0]
+            if P.shape == (5, 5) and n == 6:
+                P6 = self._diag([0.0] * 5, self.params.p_reset_r)
+                P6[:5, :5] = P
+                P = P6
+            if P.shape != (n, n) or not np.all(np.isfinite(P)):
+                raise ValueError(f'observer.ekf.P: must be a finite {n}x{n} matrix, '
+                                 f'got {P.shape}')
             self._P[:] = 0.5 * (P + P.T)
         self._set_state(x)
 

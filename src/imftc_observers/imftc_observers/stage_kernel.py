@@ -113,9 +113,11 @@ def ekf_set_r_factor(c, r, kappa):
       'f8, f8, f8, f8, f8, f8, f8[::1])', cache=True)
 def ekf_observer_step(x, P, Q, c, F, T, r, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta,
                       out):
-    """ExtendedKalmanFilter.step: ekf_step, then the resistance factor (unless held), driven
-    by the innovation at the prior's speed (random walk: the speed of the prediction)."""
+    """ExtendedKalmanFilter.step: ekf_step (with joint kappa, EKFParams.q_r, the factor is
+    its state x[5], held while r[R_HOLD]), then the dual law's resistance factor (unless held
+    or off), driven by the innovation at the prior's speed (random walk: the prediction's)."""
     w_prior = x[4]
+    c[E.C_HOLD] = r[R_HOLD]          # joint kappa (x[5]): held like the dual law's kappa
     ekf_step(x, P, Q, c, y_alpha, y_beta, u_alpha, u_beta, d_alpha, d_beta, F, T, out)
     if r[R_ADAPT] != 0.0 and r[R_HOLD] == 0.0:
         ekf_set_r_factor(c, r, resistance_step(

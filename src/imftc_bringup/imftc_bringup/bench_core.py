@@ -25,11 +25,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 
-DEFAULT_SCENARIO = os.path.join('ros_ws', 'scenarios', 'paper.yaml')
 
 
 def _plant_loop(scn, n_steps: int) -> None:
@@ -96,16 +94,9 @@ def main(argv=None) -> int:
     ap.add_argument('--loop', choices=('auto', 'fused', 'stages'), default='auto',
                     help='the compiled loop (fused, auto) or the Python stage loop (stages)')
     a = ap.parse_args(argv)
-    from imftc_bringup.scenario import ScenarioError, load
-    path = a.scenario
-    if path is None:
-        root = os.environ.get('IMFTC_ROOT') or os.path.abspath(
-            os.path.join(os.path.dirname(__file__), '..', '..', '..'))
-        path = os.path.join(root, DEFAULT_SCENARIO)
-    try:
-        scn = load(path)
-    except ScenarioError as e:
-        print(f'bench_core: {e}', file=sys.stderr)
+    from imftc_bringup.scenario import load_for
+    scn = load_for('bench_core', a.scenario, 'paper.yaml')
+    if scn is None:
         return 2
     if not (a.seconds > 0 and a.repeat >= 1):
         print('bench_core: --seconds must be > 0 and --repeat >= 1', file=sys.stderr)

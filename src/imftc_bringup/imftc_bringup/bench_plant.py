@@ -24,14 +24,12 @@ script measures before and after.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
 
 import numpy as np
 
-DEFAULT_SCENARIO = os.path.join('ros_ws', 'scenarios', 'robust_base.yaml')
 
 
 def _record(scn, n):
@@ -177,12 +175,9 @@ def main(argv=None) -> int:
     ap.add_argument('--repeat', type=int, default=3)
     ap.add_argument('--cpu', action='store_true', help='time with the process CPU time')
     a = ap.parse_args(argv)
-    from imftc_bringup.scenario import ScenarioError, load
-    path = a.scenario or os.path.join(os.environ.get('IMFTC_ROOT', '.'), DEFAULT_SCENARIO)
-    try:
-        scn = load(path)
-    except ScenarioError as e:
-        print(f'bench_plant: {e}', file=sys.stderr)
+    from imftc_bringup.scenario import load_for
+    scn = load_for('bench_plant', a.scenario, 'robust_base.yaml')
+    if scn is None:
         return 2
     n = min(a.steps, scn.run.n_steps)
     if not (n >= 1 and 0 <= a.from_k < n and a.repeat >= 1):

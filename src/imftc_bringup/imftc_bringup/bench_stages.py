@@ -21,14 +21,12 @@ clock measures the scheduler as much as the stage).
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
 
 import numpy as np
 
-DEFAULT_SCENARIO = os.path.join('ros_ws', 'scenarios', 'paper.yaml')
 STAGES = ('ev', 'lo', 'ekf', 'mras')
 
 
@@ -130,12 +128,9 @@ def main(argv=None) -> int:
     if a.steps < 1 or a.repeat < 1:
         print('bench_stages: --steps and --repeat must be >= 1', file=sys.stderr)
         return 2
-    from imftc_bringup.scenario import ScenarioError, load
-    path = a.scenario or os.path.join(os.environ.get('IMFTC_ROOT', '.'), DEFAULT_SCENARIO)
-    try:
-        scn = load(path)
-    except ScenarioError as e:
-        print(f'bench_stages: {e}', file=sys.stderr)
+    from imftc_bringup.scenario import load_for
+    scn = load_for('bench_stages', a.scenario, 'paper.yaml')
+    if scn is None:
         return 2
     n = min(a.steps, scn.run.n_steps + 1)
     rows_by_obs = {}

@@ -49,4 +49,20 @@ def load(path) -> Scenario:
     return S.load(path, SECTIONS, Scenario)
 
 
+def load_for(prog: str, path, default: str):
+    """A benchmark's scenario: ``path``, or ``default`` (ros_ws/scenarios/<name>) of the
+    checkout. None after printing '<prog>: <error>' (the caller exits 2)."""
+    import os
+    import sys
+    if not path:
+        root = os.environ.get('IMFTC_ROOT') or os.path.abspath(
+            os.path.join(os.path.dirname(__file__), '..', '..', '..'))
+        path = os.path.join(root, 'ros_ws', 'scenarios', default)
+    try:
+        return load(path)
+    except ScenarioError as e:
+        print(f'{prog}: {e}', file=sys.stderr)
+        return None
+
+
 load_scenario = load    # node_main's loader for the bringup nodes (the recorder)

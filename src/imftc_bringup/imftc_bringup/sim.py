@@ -126,20 +126,20 @@ def _run_fused(scn, stages, N, sink, tap, progress):
     from imftc_bringup import fused
     Ts_ns = scn.run.Ts_ns
     enc = Encoders(stages[3].name) if sink is not None else None
-    rows = None
-    if enc is not None or tap is not None:
-        def rows(k0, arrays):
-            cols = [(name, a.tolist()) for name, a in arrays.items()]
-            for j in range(len(cols[0][1])):
-                values = {C.CLOCK.name: ()}
-                for name, v in cols:
-                    values[name] = tuple(v[j])
-                k = k0 + j
-                if enc is not None:
-                    sink(k, enc.encode_step(k * Ts_ns, values))
-                if tap is not None:
-                    tap(k, values)
-    return fused.run(stages, N, rows, progress=progress, scn=scn)
+
+    def rows(k0, arrays):
+        cols = [(name, a.tolist()) for name, a in arrays.items()]
+        for j in range(len(cols[0][1])):
+            values = {C.CLOCK.name: ()}
+            for name, v in cols:
+                values[name] = tuple(v[j])
+            k = k0 + j
+            if enc is not None:
+                sink(k, enc.encode_step(k * Ts_ns, values))
+            if tap is not None:
+                tap(k, values)
+    keep = enc is not None or tap is not None
+    return fused.run(stages, N, rows if keep else None, progress=progress, scn=scn)
 
 
 def _run_stages(stages, N, Ts_ns, sink, tap, progress):

@@ -20,15 +20,23 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$ROOT/ros_ws/params/fastdds.xml}"
 export IMFTC_ROOT="$ROOT"
 # numba's on-disk cache of the compiled kernels (cache=True), per checkout: a second run and
-# every node process load the machine code instead of compiling it (docs/performance.md).
+# every node process load the machine code instead of compiling it (docs/performance.md). The
+# kernels live in $NUMBA_CACHE_DIR/imftc-<stamp of their sources> (imftc_common/jit_cache.py),
+# filled here once per kernel change: ~15 s on a fresh machine, so that no node and no script
+# run of the checkout compiles (a cold graph start would). A failed warm-up says so in one line.
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$ROOT/.numba_cache}"
-# ... filled once per kernel change (setup.sh empties it then): ~30 s on a fresh machine, so
-# that no node and no simulator run of the checkout compiles (a cold graph start would)
-if [ ! -e "$NUMBA_CACHE_DIR/.imftc-warm" ]; then
-  echo "env: compiling the numba kernels into $NUMBA_CACHE_DIR (once per kernel change)" >&2
+_imftc_cache="$(python -m imftc_common.jit_cache)"
+if [ -n "$_imftc_cache" ] && [ ! -e "$_imftc_cache/.imftc-warm" ]; then
+  echo "env: compiling the numba kernels into $_imftc_cache (once per kernel change)" >&2
   _imftc_t=$SECONDS
-  python -m imftc_bringup.fused && touch "$NUMBA_CACHE_DIR/.imftc-warm" \
-    && echo "env: kernels compiled in $((SECONDS - _imftc_t)) s" >&2
+  mkdir -p "$_imftc_cache"
+  if python -m imftc_bringup.fused 2> "$_imftc_cache/warm-up.log"; then
+    touch "$_imftc_cache/.imftc-warm"
+    echo "env: kernels compiled in $((SECONDS - _imftc_t)) s" >&2
+  else
+    echo "env: kernel warm-up failed (log: $_imftc_cache/warm-up.log)" >&2
+  fi
   unset _imftc_t
 fi
+unset _imftc_cache
 export PYTHONUNBUFFERED=1

@@ -26,16 +26,3 @@ if [ "$(cat "$ROOT/ros_ws/install/.imftc-build" 2>/dev/null)" != "$src_stamp" ];
       --event-handlers console_direct- >&2 )
   echo "$src_stamp" > "$ROOT/ros_ws/install/.imftc-build"
 fi
-# numba's on-disk cache keys an entry by the source file of ITS function only, not by the
-# kernels it calls in other files (stage_kernel -> lo_kernel/ekf_kernel, the fused loop -> every
-# stage kernel; numba docs, "Cache invalidation fails to recognize changes in functions defined
-# in a different file"): the checkout's cache is emptied when any kernel source changes.
-CACHE="${NUMBA_CACHE_DIR:-$ROOT/.numba_cache}"   # as scripts/env.sh sets it
-kern_stamp="$(cd "$ROOT" && find src -name '*_kernel.py' -o -name 'jit.py' -o -name 'fused.py' \
-  | sort | xargs cat | sha256sum | cut -c1-16)"
-if [ "$(cat "$CACHE/.imftc-kernels" 2>/dev/null)" != "$kern_stamp" ]; then
-  # only numba's own files (index .nbi, code .nbc): NUMBA_CACHE_DIR may be a directory of yours
-  mkdir -p "$CACHE"
-  find "$CACHE" \( -name '*.nbi' -o -name '*.nbc' -o -name '.imftc-warm' \) -delete
-  echo "$kern_stamp" > "$CACHE/.imftc-kernels"
-fi

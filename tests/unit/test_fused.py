@@ -13,11 +13,13 @@ from __future__ import annotations
 import hashlib
 import pathlib
 
+import numpy as np
 import pytest
 
 from imftc_bringup import fused
 from imftc_bringup.scenario import load
-from imftc_bringup.sim import build_stages, simulate
+from imftc_bringup.sim import build_stages, record, simulate
+from imftc_common import contract as C
 
 SCN = pathlib.Path(__file__).resolve().parents[2] / 'ros_ws' / 'scenarios'
 
@@ -60,10 +62,41 @@ def test_a_chunk_boundary_inside_an_event_step_changes_nothing(monkeypatch):
     assert digest(scn, 'lo', True, n, 'fused') == ref
 
 
-@pytest.mark.parametrize('name, observer', [('dol_start', 'lo'), ('smoke', 'mras')])
-def test_a_stage_without_a_kernel_runs_the_stage_loop(name, observer):
+@pytest.mark.parametrize('name, observer, stage', [('dol_start', 'lo', 'controller'),
+                                                   ('smoke', 'mras', 'observer mras')])
+def test_a_stage_without_a_kernel_runs_the_stage_loop(name, observer, stage):
     scn = load(SCN / f'{name}.yaml')
-    assert not fused.available(build_stages(scn, observer, True))
-    with pytest.raises(ValueError, match='no kernel'):
+    stages = build_stages(scn, observer, True)
+    assert not fused.available(stages) and [m.split(' (')[0] for m in fused.missing(stages)] == [
+        stage]
+    with pytest.raises(ValueError, match=f'no kernel for {stage}'):
         simulate(scn, observer, True, n_steps=10, loop='fused')
+    with pytest.raises(ValueError, match='loop must be one of'):
+        simulate(scn, observer, True, n_steps=10, loop='fuse')
     assert simulate(scn, observer, True, n_steps=10) == 11      # auto: the stage loop
+
+
+def test_a_failing_event_hands_on_the_steps_completed_before_it():
+    """An event handler that raises (robust_base: the first tone identification, mid-chunk):
+    the steps completed before that step still reach rows(), equal to the stage loop's."""
+    scn = load(SCN / 'robust_base.yaml')
+    stages = build_stages(scn, 'lo', True)
+    events = []
+
+    def fail(code):
+        events.append(code)
+        raise RuntimeError('identification failed')
+    stages[4].event = fail
+    got = {}
+
+    def rows(k0, arrays):
+        for name, a in arrays.items():
+            got.setdefault(name, []).append(a.copy())
+    with pytest.raises(RuntimeError, match='identification failed'):
+        fused.run(stages, scn.run.n_steps, scn, rows)
+    state = np.concatenate(got[C.MOTOR_STATE.name])
+    n = len(state)
+    assert events and 0 < n < scn.run.n_steps and n % fused.CHUNK != 0
+    ref = record(scn, 'lo', True, loop='stages')
+    for name, parts in got.items():
+        assert np.array_equal(np.concatenate(parts), ref[name][:n]), name

@@ -10,9 +10,11 @@ graph (tests/unit/test_fused.py; the bags are ``cmp``-equal).
 A stage publishes its kernel and the arrays it works on (``jit_step`` / ``jit_args``, for the
 plant ``jit_state`` / ``jit_advance``; calling convention in docs/performance.md). A kernel that
 needs Python for a rare piece of work (a block of pre-drawn noise, the FFT of the FTC's tone
-identification) returns a non-zero event code before it changes its state; the loop then
-returns to Python, which calls ``stage.event(code)`` and re-enters the loop at the same step and
-stage. A configuration with a stage that has no kernel (the MRAS observer, the open-loop
+identification) returns a non-zero event code; the loop then returns to Python, which calls
+``stage.event(code)`` and re-enters the loop at the same step and stage. The kernel is
+resumable, not side-effect free: what it did before the event is either idempotent (the
+injector's plan selection) or recorded in its state so that the second call skips it (the FTC's
+resume flag SI_RESUME). A configuration with a stage that has no kernel (the MRAS observer, the open-loop
 controller) runs the Python stage loop instead (``available``).
 
 The loop runs in chunks of ``CHUNK`` steps; with recording, the values of a chunk are rows of
@@ -55,9 +57,10 @@ _OBSERVER_NAMES = ('lo', 'ekf')
 
 @njit(cache=True)
 def _loop(k0, k_end, N, resume, base, stride, pargs, eargs, iargs, obs, lo_args, ekf_args,
-          cargs, state, load, ev, ref, meas, truth, est, volt, ftc, volt_prev, ftc_prev):
+          cargs, state, load, ev, ref, meas, truth, est, volt, ftc, volt_prev, ftc_prev, done):
     """Steps k0..k_end-1 (sim.simulate's order); values of step k in row (k - base) * stride.
-    obs: the observer's branch (OBSERVER_KERNELS index).
+    obs: the observer's branch (OBSERVER_KERNELS index); done[0]: the steps completed so far
+    (what a failed run still hands on).
 
     Returns (next k, resume stage, event code): code 0 when k_end was reached."""
     for k in range(k0, k_end):
@@ -81,6 +84,7 @@ def _loop(k0, k_end, N, resume, base, stride, pargs, eargs, iargs, obs, lo_args,
         ftc_prev[:] = ftc[r]
         if k < N:
             plant_advance(k, volt[r], load[r], *pargs)
+        done[0] = k + 1
     return k_end, FROM_START, 0
 
 
@@ -96,25 +100,39 @@ def _placeholder_args(scn, name: str):
     return _PLACEHOLDERS[name]
 
 
-def available(stages) -> bool:
-    """True when every stage of the run computes its step with the kernel this loop calls
-    (else sim.py runs the Python stage loop)."""
+def missing(stages) -> list:
+    """The stages of the run whose step is not a kernel this loop calls (empty: the fused loop
+    can run it; else sim.py runs the Python stage loop)."""
     plant, evs, inj, obs, ctl = stages
-    return (getattr(plant, 'jit_state', None) is plant_state
-            and getattr(plant, 'jit_advance', None) is plant_advance
-            and getattr(evs, 'jit_step', None) is ev_step
-            and getattr(inj, 'jit_step', None) is inject_step
-            and getattr(obs, 'jit_step', None) in OBSERVER_KERNELS
-            and getattr(ctl, 'jit_step', None) is controller_step)
+    out = []
+    if (getattr(plant, 'jit_state', None) is not plant_state
+            or getattr(plant, 'jit_advance', None) is not plant_advance):
+        out.append('plant')
+    if getattr(evs, 'jit_step', None) is not ev_step:
+        out.append('ev')
+    if getattr(inj, 'jit_step', None) is not inject_step:
+        out.append('fault_injector')
+    if getattr(obs, 'jit_step', None) not in OBSERVER_KERNELS:
+        out.append(f'observer {obs.name}')
+    if getattr(ctl, 'jit_step', None) is not controller_step:
+        out.append(f"controller ({type(getattr(ctl, 'ctrl', ctl)).__name__})")
+    return out
 
 
-def run(stages, N: int, rows=None, chunk: int = None, progress=None, scn=None):
+def available(stages) -> bool:
+    """True when every stage of the run computes its step with the kernel this loop calls."""
+    return not missing(stages)
+
+
+def run(stages, N: int, scn, rows=None, chunk: int = None, progress=None):
     """Run steps 0..N of the closed loop through the stages' kernels (``available`` must hold).
 
+    scn: the run's scenario (the placeholder arrays of the observer branch not taken).
     rows(k0, arrays): called after each chunk with k0 and the chunk's value arrays (topic ->
     (n, fields) float64, contract order; the same objects are reused for the next chunk); None:
-    nothing is kept (one row per topic, overwritten every step). progress(k): after each chunk.
-    scn: the run's scenario (for the placeholder arrays of the observer branch not taken).
+    nothing is kept (one row per topic, overwritten every step). If a kernel or an event
+    raises, the chunk's completed steps are handed to rows first (as the stage loop has
+    handed on every step before the failure). progress(k): after each chunk.
     """
     plant, evs, inj, obs, ctl = stages
     chunk = CHUNK if chunk is None else chunk
@@ -124,6 +142,7 @@ def run(stages, N: int, rows=None, chunk: int = None, progress=None, scn=None):
     arr = {t.name: np.zeros((n_rows, len(t.fields))) for t in _ROWS}
     volt_prev = np.zeros(len(C.VOLTAGE.fields))
     ftc_prev = np.zeros(len(C.FTC.fields))
+    done = np.zeros(1, np.int64)
     a = [arr[t.name] for t in _ROWS]
     branch = OBSERVER_KERNELS.index(obs.jit_step)
     o_args = [obs.jit_args if b == branch else _placeholder_args(scn, name)
@@ -131,15 +150,21 @@ def run(stages, N: int, rows=None, chunk: int = None, progress=None, scn=None):
     k = 0
     while k <= N:
         base = k
+        done[0] = k
         k_end = min(N + 1, k + chunk)
         resume = FROM_START
-        while True:
-            k, resume, code = _loop(k, k_end, N, resume, base, stride, plant.jit_args,
-                                    evs.jit_args, inj.jit_args, branch, *o_args, ctl.jit_args,
-                                    *a, volt_prev, ftc_prev)
-            if code == 0:
-                break
-            handlers[resume](code)
+        try:
+            while True:
+                k, resume, code = _loop(k, k_end, N, resume, base, stride, plant.jit_args,
+                                        evs.jit_args, inj.jit_args, branch, *o_args,
+                                        ctl.jit_args, *a, volt_prev, ftc_prev, done)
+                if code == 0:
+                    break
+                handlers[resume](code)
+        except BaseException:
+            if rows is not None and done[0] > base:
+                rows(base, {name: v[:done[0] - base] for name, v in arr.items()})
+            raise
         if rows is not None:
             rows(base, {name: v[:k_end - base] for name, v in arr.items()})
         if progress is not None:
@@ -157,7 +182,7 @@ def main() -> int:
     root = os.environ.get('IMFTC_ROOT') or os.path.abspath(
         os.path.join(os.path.dirname(__file__), '..', '..', '..'))
     scn = load(os.path.join(root, 'ros_ws', 'scenarios', 'smoke.yaml'))
-    run(build_stages(scn, _OBSERVER_NAMES[0], True), 1, scn=scn)
+    run(build_stages(scn, _OBSERVER_NAMES[0], True), 1, scn)
     return 0
 
 

@@ -68,17 +68,22 @@ def simulate(scn, observer: str = 'ekf', ftc_enabled: bool = True, sink=None, pr
 
 def run(scn, stages, n_steps=None, sink=None, tap=None, progress=None, loop: str = 'auto'):
     """simulate() on stages already built (build_stages): a benchmark times the loop alone."""
+    N = scn.run.n_steps if n_steps is None else n_steps
+    if use_fused(stages, loop):
+        return _run_fused(scn, stages, N, sink, tap, _Progress(progress, N))
+    return _run_stages(stages, N, scn.run.Ts_ns, sink, tap, _Progress(progress, N))
+
+
+def use_fused(stages, loop: str) -> bool:
+    """Whether `loop` runs these stages through the fused loop; ValueError naming the problem
+    for an unknown loop or for 'fused' with a stage that has no kernel."""
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {', '.join(LOOPS)}, not {loop!r}")
     from imftc_bringup import fused
-    N = scn.run.n_steps if n_steps is None else n_steps
-    use_fused = loop == 'fused' or loop == 'auto' and fused.available(stages)
-    if use_fused and not fused.available(stages):
-        raise ValueError(f'loop fused: a stage of this run has no kernel (observer '
-                         f'{stages[3].name})')
-    if use_fused:
-        return _run_fused(scn, stages, N, sink, tap, _Progress(progress, N))
-    return _run_stages(stages, N, scn.run.Ts_ns, sink, tap, _Progress(progress, N))
+    missing = fused.missing(stages)
+    if loop == 'fused' and missing:
+        raise ValueError(f"loop fused: no kernel for {', '.join(missing)}")
+    return loop != 'stages' and not missing
 
 
 def record(scn, observer: str = 'ekf', ftc_enabled: bool = True, loop: str = 'auto'):
@@ -97,9 +102,9 @@ def record(scn, observer: str = 'ekf', ftc_enabled: bool = True, loop: str = 'au
         for name, a in out.items():
             a[k] = values[name]
     stages = build_stages(scn, observer, ftc_enabled)
-    from imftc_bringup import fused
-    if loop == 'fused' or loop == 'auto' and fused.available(stages):
-        fused.run(stages, N, rows, scn=scn)
+    if use_fused(stages, loop):
+        from imftc_bringup import fused
+        fused.run(stages, N, scn, rows)
     else:
         _run_stages(stages, N, scn.run.Ts_ns, None, tap, _Progress(None, N))
     out['t'] = np.arange(N + 1, dtype=np.int64) * scn.run.Ts_ns / C.NS_PER_S
@@ -139,7 +144,7 @@ def _run_fused(scn, stages, N, sink, tap, progress):
             if tap is not None:
                 tap(k, values)
     keep = enc is not None or tap is not None
-    return fused.run(stages, N, rows if keep else None, progress=progress, scn=scn)
+    return fused.run(stages, N, scn, rows if keep else None, progress=progress)
 
 
 def _run_stages(stages, N, Ts_ns, sink, tap, progress):
@@ -198,12 +203,11 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     from imftc_common.steps import StepWriter
-    if a.loop == 'fused':
-        from imftc_bringup import fused
-        if not fused.available(build_stages(scn, a.observer, not a.no_ftc)):
-            print(f'sim: --loop fused: a stage of this run has no kernel (observer '
-                  f'{a.observer})', file=sys.stderr)
-            return 2
+    try:
+        use_fused(build_stages(scn, a.observer, not a.no_ftc), a.loop)
+    except ValueError as e:
+        print(f'sim: {e}', file=sys.stderr)
+        return 2
     with BagWriter(a.out, overwrite=True) as w:
         sw = StepWriter(w, scn.run.Ts_ns, scenario=scn)
         n = simulate(scn, a.observer, not a.no_ftc, sink=sw.add_step,

@@ -1,8 +1,10 @@
 """numba for the numerical kernels (imftc_*/*_kernel.py): the one place that imports it.
 
 Not in the paper (implementation, issue 9). The kernels are ``njit(signature, cache=True)``:
-compiled, or loaded from the on-disk cache (NUMBA_CACHE_DIR, set by scripts/env.sh), when
-their module is imported, i.e. before a node announces itself ready. No fastmath anywhere:
+compiled, or loaded from the on-disk cache, when their module is imported, i.e. before a node
+announces itself ready. The cache is NUMBA_CACHE_DIR/imftc-<stamp of every kernel source>
+(jit_cache.py: numba itself does not notice a changed callee in another file), set here before
+numba is imported. No fastmath anywhere:
 the kernels must keep Python's operation order (bitwise-equal bags).
 
 Importing numba creates ~55,000 long-lived objects (its type system, registries). Python's
@@ -17,8 +19,13 @@ garbage is collected first, so the freeze keeps nothing alive that would have be
 from __future__ import annotations
 
 import gc
+import os
 
-from numba import njit
+from imftc_common.jit_cache import cache_dir
+
+os.environ['NUMBA_CACHE_DIR'] = cache_dir()
+
+from numba import njit  # noqa: E402  (after NUMBA_CACHE_DIR: numba reads it at import)
 
 gc.collect()
 gc.freeze()

@@ -130,7 +130,7 @@ NODES = ['recorder', 'plant', 'fault_injector', 'ev', 'controller', *OBSERVER_NO
 
 @pytest.mark.parametrize('placement, n_proc', [('all', 1), ('none', len(NODES)),
                                                (GROUPS, 3 + len(NODES) - 7)])
-def test_sigint_stops_every_node_within_5_s_and_finalises_the_bag(procs, tmp_path, placement,
+def test_sigint_stops_every_node_and_finalises_the_bag(procs, tmp_path, placement,
                                                                    n_proc):
     g, bag, progress = slow_graph(procs, tmp_path, placement=placement)
     wait_until(lambda: progress() > 0.05, 120, 'the run to start')

@@ -176,9 +176,9 @@ def test_resistance_step_bitwise_equals_python():
 
 @pytest.mark.parametrize('name', ['lo', 'ekf'])
 def test_kernels_as_arguments_of_a_compiled_loop(paper, inputs, name):
-    """The fused loop's use (imftc_bringup/fused.py): the kernels passed as first-class
-    functions to one njit loop, with row views of 2-D arrays as the topic arrays, give bitwise
-    the values of the stages' step()."""
+    """The kernels called from one njit loop (as first-class functions; fused.py calls them
+    as globals, tests/unit/test_fused.py), with row views of 2-D arrays as the topic arrays,
+    give bitwise the values of the stages' step()."""
     from numba import njit
     from imftc_ev.stages import EVStage
     from imftc_observers.stages import ObserverStage

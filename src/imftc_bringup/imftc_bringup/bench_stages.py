@@ -1,4 +1,4 @@
-"""Per-step cost of one stage (EV, observer) on the inputs of a real closed-loop run.
+"""Per-step cost of one stage (EV, observer, controller) on the inputs of a real closed-loop run.
 
 Not in the paper (performance check of issue 9 item 5). The monolithic simulator is run once
 for ``--steps`` steps of the scenario (paper.yaml by default) with a tap that keeps every
@@ -10,7 +10,9 @@ the time per step is reported, best and median of ``--repeat`` runs:
                     float64 arrays (the fused loop's calling convention, kernels.md);
                     the figure includes the Python-side call overhead of a numba dispatch
 
-Stages: ``ev``, ``lo``, ``ekf`` (the observer stage with that observer), ``mras``.
+Stages: ``ev``, ``lo``, ``ekf`` (the observer stage with that observer), ``mras``,
+``controller`` (FTC + IOLC, on the inputs of a run with the LO; its events are run as the node
+runs them).
 
     python -m imftc_bringup.bench_stages [--scenario FILE] [--steps N] [--repeat R]
                                          [--stages ev,lo,ekf] [--cpu]
@@ -27,11 +29,12 @@ import time
 
 import numpy as np
 
-STAGES = ('ev', 'lo', 'ekf', 'mras')
+STAGES = ('ev', 'lo', 'ekf', 'mras', 'controller')
 
 
 def record_inputs(scn, observer: str, n_steps: int):
-    """The stage inputs of a closed-loop run: per step k, (state, meas, volt(k-1), ftc(k-1))."""
+    """The stage inputs of a closed-loop run: per step k, (state, meas, volt(k-1), ftc(k-1),
+    estimate, reference)."""
     from imftc_bringup.sim import simulate
     from imftc_common import contract as C
     rows = []
@@ -39,7 +42,7 @@ def record_inputs(scn, observer: str, n_steps: int):
 
     def tap(k, v):
         rows.append((v[C.MOTOR_STATE.name], v[C.CURRENT_MEASURED.name], prev['volt'],
-                     prev['ftc']))
+                     prev['ftc'], v[C.ESTIMATE.name], v[C.REFERENCE.name]))
         prev['volt'], prev['ftc'] = v[C.VOLTAGE.name], v[C.FTC.name]
 
     simulate(scn, observer, True, sink=None, n_steps=n_steps - 1, tap=tap)
@@ -49,12 +52,15 @@ def record_inputs(scn, observer: str, n_steps: int):
 CLOCK = [time.perf_counter]      # --cpu: time.process_time
 
 
-def _times(fn, repeat):
+def _times(fn, repeat, make):
+    """Best and median seconds per step of fn(stage) on a fresh stage make() (built untimed:
+    the controller's construction solves the FTC's Riccati equation)."""
     clock = CLOCK[0]
     out = []
     for _ in range(repeat):
+        st = make()
         t0 = clock()
-        n = fn()
+        n = fn(st)
         out.append((clock() - t0) / n)
     return min(out), statistics.median(out)
 
@@ -63,25 +69,24 @@ def bench_ev(scn, rows, repeat):
     from imftc_common import contract as C
     from imftc_ev.stages import EVStage
 
-    def py():
-        st = EVStage(scn)
+    def py(st):
         for k, r in enumerate(rows):
             st.step(k, r[0])
         return len(rows)
-    res = [('ev step', _times(py, repeat))]
+    make = lambda: EVStage(scn)  # noqa: E731
+    res = [('ev step', _times(py, repeat, make))]
     if getattr(EVStage(scn), 'jit_step', None) is not None:
         states = [np.array(r[0], dtype=float) for r in rows]
         load = np.zeros(len(C.LOAD_TORQUE.fields))
         ev = np.zeros(len(C.EV_STATE.fields))
         ref = np.zeros(len(C.REFERENCE.fields))
 
-        def jit():
-            st = EVStage(scn)
+        def jit(st):
             f, a = st.jit_step, st.jit_args
             for k, s in enumerate(states):
                 f(k, s, load, ev, ref, *a)
             return len(states)
-        res.append(('ev kernel', _times(jit, repeat)))
+        res.append(('ev kernel', _times(jit, repeat, make)))
     return res
 
 
@@ -89,23 +94,49 @@ def bench_observer(scn, name, rows, repeat):
     from imftc_common import contract as C
     from imftc_observers.stages import ObserverStage
 
-    def py():
-        st = ObserverStage(scn, name)
+    def py(st):
         for r in rows:
             st.step(r[1], r[2], r[3])
         return len(rows)
-    res = [(f'{name} step', _times(py, repeat))]
+    make = lambda: ObserverStage(scn, name)  # noqa: E731
+    res = [(f'{name} step', _times(py, repeat, make))]
     if getattr(ObserverStage(scn, name), 'jit_step', None) is not None:
-        arr = [tuple(np.array(v, dtype=float) for v in r[1:]) for r in rows]
+        arr = [tuple(np.array(v, dtype=float) for v in r[1:4]) for r in rows]
         est = np.zeros(len(C.ESTIMATE.fields))
 
-        def jit():
-            st = ObserverStage(scn, name)
+        def jit(st):
             f, a = st.jit_step, st.jit_args
             for m, v, fc in arr:
                 f(m, v, fc, est, *a)
             return len(arr)
-        res.append((f'{name} kernel', _times(jit, repeat)))
+        res.append((f'{name} kernel', _times(jit, repeat, make)))
+    return res
+
+
+def bench_controller(scn, rows, repeat):
+    from imftc_common import contract as C
+    from imftc_control.stages import ControllerStage
+
+    def py(st):
+        for r in rows:
+            st.step(r[4], r[1], r[5])
+        return len(rows)
+    make = lambda: ControllerStage(scn)  # noqa: E731
+    res = [('controller step', _times(py, repeat, make))]
+    if getattr(ControllerStage(scn), 'jit_step', None) is not None:
+        arr = [tuple(np.array(v, dtype=float) for v in (r[4], r[1], r[5])) for r in rows]
+        volt = np.zeros(len(C.VOLTAGE.fields))
+        ftc = np.zeros(len(C.FTC.fields))
+
+        def jit(st):
+            f, a = st.jit_step, st.jit_args
+            for e, m, ref in arr:
+                code = f(e, m, ref, volt, ftc, *a)
+                while code:
+                    st.event(code)
+                    code = f(e, m, ref, volt, ftc, *a)
+            return len(arr)
+        res.append(('controller kernel', _times(jit, repeat, make)))
     return res
 
 
@@ -135,12 +166,16 @@ def main(argv=None) -> int:
     n = min(a.steps, scn.run.n_steps + 1)
     rows_by_obs = {}
     for s in stages:
-        obs = 'ekf' if s == 'ev' else s
+        obs = {'ev': 'ekf', 'controller': 'lo'}.get(s, s)
         if obs not in rows_by_obs:
             rows_by_obs[obs] = record_inputs(scn, obs, n)
         rows = rows_by_obs[obs]
-        res = bench_ev(scn, rows, a.repeat) if s == 'ev' else bench_observer(scn, s, rows,
-                                                                             a.repeat)
+        if s == 'ev':
+            res = bench_ev(scn, rows, a.repeat)
+        elif s == 'controller':
+            res = bench_controller(scn, rows, a.repeat)
+        else:
+            res = bench_observer(scn, s, rows, a.repeat)
         for label, (best, med) in res:
             print(f'{label}: best {best * 1e6:.2f} us, median {med * 1e6:.2f} us per step '
                   f'({n} steps, {a.repeat} runs)', flush=True)

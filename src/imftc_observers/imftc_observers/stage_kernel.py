@@ -16,9 +16,9 @@ Index array ``ix`` (int64[IX_LEN]) of the stage kernels: the field positions of 
 taken from the contract when the stage is built (never numba globals: tests/unit/
 test_named_fields.py reorders the contract).
 
-Caveat of numba's cache (cache=True): a kernel's cache entry is keyed by ITS source file only;
-the callees compiled into it (lo_step, ekf_step) are not checked. After editing lo_kernel.py or
-ekf_kernel.py, touch this file (or clear NUMBA_CACHE_DIR) so the stage kernels recompile.
+numba's cache (cache=True) keys a kernel's entry by ITS source file only; the callees
+compiled into it (lo_step, ekf_step) are covered by the per-stamp cache directory of
+imftc_common/jit_cache.py (a change of any kernel source gives a fresh cache).
 """
 from __future__ import annotations
 

@@ -37,7 +37,8 @@ sensor fault type contributes its branch of the chain through an operation code 
 Events (kernels returning int64): ``EV_NOISE``, the pre-drawn block of standard normals does
 not hold the draws of this sample (the caller refills it from the injector's
 ``numpy.random.Generator`` and calls again for the same sample); ``EV_NAN_TIME``, t is NaN (the
-caller raises). Both are returned before anything of the sample is computed.
+caller raises). Both are returned before any value of the sample is computed (the plan
+selection done before them is idempotent: the second call selects the same plan).
 
 Array layouts (state first, then constants; the int64 header holds the sections' offsets):
 

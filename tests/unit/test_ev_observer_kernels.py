@@ -34,7 +34,8 @@ def paper():
 @pytest.fixture(scope='module')
 def inputs(paper):
     from imftc_bringup.bench_stages import record_inputs
-    return record_inputs(paper, 'ekf', N_STEPS)
+    # (state, meas, volt(k-1), ftc(k-1)) per step: the EV and observer stages' inputs
+    return [r[:4] for r in record_inputs(paper, 'ekf', N_STEPS)]
 
 
 def _arrays(vals):

@@ -203,15 +203,16 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     from imftc_common.steps import StepWriter
+    stages = build_stages(scn, a.observer, not a.no_ftc)
     try:
-        use_fused(build_stages(scn, a.observer, not a.no_ftc), a.loop)
+        use_fused(stages, a.loop)       # a refused --loop, before the bag is created
     except ValueError as e:
         print(f'sim: {e}', file=sys.stderr)
         return 2
     with BagWriter(a.out, overwrite=True) as w:
         sw = StepWriter(w, scn.run.Ts_ns, scenario=scn)
-        n = simulate(scn, a.observer, not a.no_ftc, sink=sw.add_step,
-                     progress=None if a.quiet else progress, loop=a.loop)
+        n = run(scn, stages, sink=sw.add_step, progress=None if a.quiet else progress,
+                loop=a.loop)
     dt = time.perf_counter() - t0
     if not a.quiet:
         print(f'sim: {n} steps in {dt:.1f} s ({n / dt:.0f} steps/s) -> {a.out}', flush=True)
